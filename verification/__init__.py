@@ -1,0 +1,1 @@
+"""Verification harness: reference solutions, convergence studies, cross-code comparison."""

@@ -1,0 +1,159 @@
+"""The ``vesicle`` command line.
+
+Every solver exposes the same function, ``equilibrium(reduced_volume, c0, branch, elements,
+degree)``, returning a result with ``to_dict()``; this module only parses flags, dispatches by
+``--solver`` and turns failures into exit codes:
+
+* 0  converged result printed;
+* 1  the solver ran but did not converge (the result is printed with ``converged: false``);
+* 2  impossible input (a one-line message on stderr, no traceback).
+
+Solvers signal impossible input by raising ``ValueError`` with a one-line message.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+
+#: solver name -> module providing ``equilibrium``
+SOLVERS = {
+    "spline": "spline_ref.statics",
+    "fem": "membrane_fem.statics",
+    "reference": "verification.reference",
+}
+
+BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
+
+
+class UsageError(Exception):
+    """Bad input detected by the command line itself (exit status 2)."""
+
+
+def _json_default(obj):
+    try:
+        import numpy as np
+
+        if isinstance(obj, np.generic):
+            return obj.item()
+        if isinstance(obj, np.ndarray):
+            return obj.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _load_solver(name: str):
+    if name not in SOLVERS:
+        raise UsageError(f"unknown solver {name!r}; choose one of {', '.join(SOLVERS)}")
+    try:
+        module = importlib.import_module(SOLVERS[name])
+    except ImportError as exc:
+        raise UsageError(f"solver {name!r} is not available in this installation ({exc})") from None
+    if not hasattr(module, "equilibrium"):
+        raise UsageError(f"solver {name!r} does not provide equilibrium shapes yet")
+    return module
+
+
+def _format_table(d: dict) -> str:
+    keys = ("solver", "branch", "reduced_volume", "c0", "energy", "tension", "pressure",
+            "area", "volume", "elements", "degree", "iterations", "kkt_residual", "seconds",
+            "converged")
+    lines = []
+    for k in keys:
+        if k in d:
+            v = d[k]
+            if isinstance(v, float):
+                v = f"{v:.12g}"
+            lines.append(f"{k:>15s}: {v}")
+    return "\n".join(lines)
+
+
+def cmd_equilibrium(args) -> int:
+    v = args.reduced_volume
+    if not (math.isfinite(v) and 0.0 < v <= 1.0):
+        raise UsageError(f"--reduced-volume must lie in (0, 1], got {v}")
+    if not math.isfinite(args.c0):
+        raise UsageError(f"--c0 must be finite, got {args.c0}")
+    module = _load_solver(args.solver)
+    kwargs = dict(reduced_volume=v, c0=args.c0, branch=args.branch)
+    if args.elements is not None:
+        kwargs["elements"] = args.elements
+    if args.degree is not None:
+        kwargs["degree"] = args.degree
+    try:
+        result = module.equilibrium(**kwargs)
+    except ValueError as exc:
+        raise UsageError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+    d = result.to_dict()
+    if args.json:
+        print(json.dumps(d, default=_json_default))
+    else:
+        print(_format_table(d))
+        if not d.get("converged", False):
+            print("NOT CONVERGED: the numbers above are not an equilibrium", file=sys.stderr)
+    return 0 if d.get("converged", False) else 1
+
+
+def cmd_phase_diagram(args) -> int:
+    try:
+        module = importlib.import_module("verification.phase_diagram")
+    except ImportError as exc:
+        raise UsageError(f"the phase diagram is not available in this installation ({exc})") from None
+    return int(module.main(out=args.out, as_json=args.json) or 0)
+
+
+def cmd_verify(args) -> int:
+    from verification import report
+
+    return int(report.main(quick=args.quick, full=args.full, out=args.out) or 0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="vesicle",
+        description="Equilibrium shapes and relaxation dynamics of axisymmetric vesicles.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+
+    q = sub.add_parser("equilibrium", help="compute one equilibrium shape")
+    q.add_argument("--solver", default="spline", help=f"one of {', '.join(SOLVERS)} (default spline)")
+    q.add_argument("--branch", default="prolate", help=f"one of {', '.join(BRANCHES)}")
+    q.add_argument("--reduced-volume", "-v", type=float, required=True, help="v in (0, 1]")
+    q.add_argument("--c0", type=float, default=0.0, help="reduced spontaneous curvature C0 R0")
+    q.add_argument("--elements", type=int, default=None, help="number of elements (solver default)")
+    q.add_argument("--degree", type=int, default=None, help="polynomial degree (spline solver, >= 3)")
+    q.add_argument("--json", action="store_true", help="print one JSON object")
+    q.set_defaults(func=cmd_equilibrium)
+
+    d = sub.add_parser("phase-diagram", help="reference phase diagram at c0 = 0")
+    d.add_argument("--out", default="phase-diagram", help="output directory")
+    d.add_argument("--json", action="store_true", help="print the summary as JSON")
+    d.set_defaults(func=cmd_phase_diagram)
+
+    r = sub.add_parser("verify", help="the verification run (the package's main job)")
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true", help="a short run")
+    g.add_argument("--full", action="store_true", help="the long studies too")
+    r.add_argument("--out", default="verification-report", help="output directory")
+    r.set_defaults(func=cmd_verify)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except UsageError as exc:
+        print(f"vesicle: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("vesicle: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
