@@ -1,0 +1,377 @@
+"""Equilibrium shapes: stationary points of E + k3 A at fixed area and volume.
+
+Two methods, both on the control points with the pole conditions eliminated
+(``P = T x``, :func:`spline_ref.constraints.pole_map`):
+
+* ``newton`` (default): Newton on the KKT system of ``L = E + k3 A + sigma (S - S0) - p (V - V0)``
+  with the exact Hessian, a backtracking line search on the KKT residual, and continuation in v
+  when a direct solve from a spheroid does not converge;
+* ``augmented-lagrangian``: the seed's method (2.4.1): minimise
+  ``E + k3 A + |c|^2 / (2 beta) - lambda . c`` over x by a trust-region Newton method, then update
+  ``lambda <- lambda - c / beta``; polished by a few KKT Newton steps only if ``polish`` is set.
+
+Reduced units: kappa = 1, S0 = 4 pi (R0 = 1), V0 = v 4 pi / 3, C0 = c0. The reported tension and
+pressure are the multipliers sigma and p above (reduced by kappa / R0^2 and kappa / R0^3).
+
+The parametrisation penalty ``k3 A`` (seed: A = ∫ (a')^2 dS) removes the reparametrisation null
+space; it biases the energy at second order in k3 only, and the default weight is chosen where
+that bias is below 1e-12 (measured in ``tests/spline_ref/test_statics.py``).
+
+Branches: prolate and oblate from spheroids; the stomatocyte from the oblate by continuation of an
+extra constraint on the up-down asymmetry ``alpha = (z_S + z_N)/2 - z_centroid`` until the released
+problem converges to an asymmetric shape; the pear likewise from the prolate at c0 != 0.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize
+
+from . import functionals as F
+from .basis import SplineBasis
+from .constraints import pole_map
+from .geometry import Geometry, sample as sample_curve
+from .shapes import classify, spheroid_for_volume, fit_curve
+
+BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
+DEFAULT_ELEMENTS = 32
+DEFAULT_DEGREE = 4
+MIN_ELEMENTS = 4
+#: weight of the parametrisation penalty, in units of kappa / R0^2 (see module docstring)
+DEFAULT_PENALTY = 1e-4
+S0 = 4.0 * np.pi
+
+
+class Constraint:
+    """``c(P) = sum_k coef_k F_k(P) + lin . P - target`` with value, gradient and Hessian."""
+
+    def __init__(self, name, terms, target=0.0, linear=None):
+        self.name = name
+        self.terms = tuple(terms)  # (coef, Functional)
+        self.target = float(target)
+        self.linear = linear
+
+    def all(self, geom: Geometry):
+        n2 = 2 * geom.basis.n
+        val, grad, hess = -self.target, np.zeros(n2), np.zeros((n2, n2))
+        for coef, fun in self.terms:
+            v, g, h = fun.all(geom)
+            val, grad, hess = val + coef * v, grad + coef * g, hess + coef * h
+        if self.linear is not None:
+            val += self.linear @ geom.P.ravel()
+            grad = grad + self.linear
+        return val, grad, hess
+
+
+def area_constraint(target=S0):
+    return Constraint("area", [(1.0, F.area())], target)
+
+
+def volume_constraint(target):
+    return Constraint("volume", [(1.0, F.volume())], target)
+
+
+def asymmetry_constraint(n, target):
+    """alpha = (z_0 + z_{n-1})/2 - (∫ z dS)/S0 = target (S = S0 holds at the solution)."""
+    lin = np.zeros(2 * n)
+    lin[n] = lin[2 * n - 1] = 0.5
+    return Constraint("asymmetry", [(-1.0 / S0, F.zmoment())], target, linear=lin)
+
+
+@dataclass
+class KKTInfo:
+    converged: bool
+    iterations: int
+    residual: float
+    message: str
+    multipliers: np.ndarray
+
+
+def kkt_newton(basis, T, x, constraints, energy, penalty, lam=None, tol=1e-10, maxiter=60):
+    """Newton on the KKT system. Returns (x, KKTInfo). ``tol`` bounds the residual's max norm."""
+    A = F.parametrisation()
+    nc = len(constraints)
+
+    def evaluate(x, lam, need_jac=True):
+        geom = Geometry(basis, T @ x)
+        if not _valid(geom):
+            return None
+        _, gE, HE = energy.all(geom, hessian=need_jac)
+        _, gA, HA = A.all(geom, hessian=need_jac)
+        g = gE + penalty * gA
+        H = HE + penalty * HA if need_jac else None
+        cv = np.empty(nc)
+        G = np.empty((g.size, nc))
+        for i, c in enumerate(constraints):
+            cv[i], G[:, i], Hc = c.all(geom)
+            if need_jac:
+                H = H + lam[i] * Hc
+        res = np.concatenate([T.T @ (g + G @ lam), cv])
+        if not np.all(np.isfinite(res)):
+            return None
+        jac = None
+        if need_jac:
+            TG = T.T @ G
+            jac = np.block([[T.T @ H @ T, TG], [TG.T, np.zeros((nc, nc))]])
+        return res, jac, g, G
+
+    if lam is None:
+        ev = evaluate(x, np.zeros(nc), need_jac=False)
+        if ev is None:
+            return x, KKTInfo(False, 0, np.inf, "initial curve is not admissible", np.zeros(nc))
+        _, _, g, G = ev
+        lam = np.linalg.lstsq(T.T @ G, -(T.T @ g), rcond=None)[0]
+    lam = np.asarray(lam, dtype=float)
+    ev = evaluate(x, lam)
+    if ev is None:
+        return x, KKTInfo(False, 0, np.inf, "initial curve is not admissible", lam)
+    res, jac, _, _ = ev
+    merit = np.linalg.norm(res)
+    it = 0
+    for it in range(1, maxiter + 1):
+        try:
+            step = np.linalg.solve(jac, -res)
+        except np.linalg.LinAlgError:
+            return x, KKTInfo(False, it, float(np.abs(res).max()), "singular KKT matrix", lam)
+        t, accepted = 1.0, False
+        while t > 1e-8:
+            xn, ln = x + t * step[: x.size], lam + t * step[x.size :]
+            evn = evaluate(xn, ln)
+            if evn is not None:
+                mn = np.linalg.norm(evn[0])
+                if mn < (1.0 - 1e-4 * t) * merit or (mn <= merit and merit < 1e2 * tol):
+                    accepted = True
+                    break
+            t *= 0.5
+        if not accepted:
+            r = float(np.abs(res).max())
+            ok = r < tol
+            return x, KKTInfo(ok, it, r, "converged" if ok else "line search failed", lam)
+        x, lam, (res, jac, _, _), merit = xn, ln, evn, mn
+        if np.abs(res).max() < tol:
+            return x, KKTInfo(True, it, float(np.abs(res).max()), "converged", lam)
+    r = float(np.abs(res).max())
+    return x, KKTInfo(r < tol, it, r, "converged" if r < tol else "iteration limit", lam)
+
+
+def _valid(geom: Geometry) -> bool:
+    r, a = geom.r, geom.a
+    return bool(np.all(np.isfinite(r)) and np.all(r > 0) and np.all(a > 0))
+
+
+# --------------------------------------------------------------------------------- result
+@dataclass
+class EquilibriumResult:
+    branch: str
+    reduced_volume: float
+    c0: float
+    energy: float
+    area: float
+    volume: float
+    tension: float
+    pressure: float
+    elements: int
+    degree: int
+    seconds: float
+    converged: bool
+    iterations: int
+    kkt_residual: float
+    method: str = "newton"
+    message: str = ""
+    detected_branch: str = ""
+    P: np.ndarray = field(default=None, repr=False)
+    basis: SplineBasis = field(default=None, repr=False)
+    solver: str = "spline"
+
+    def sample(self, u):
+        """(r, z) of the meridian at parameters u in [0, 1] (u = 0 south pole)."""
+        return sample_curve(self.basis, self.P, u)
+
+    def to_dict(self) -> dict:
+        keys = ("solver", "branch", "reduced_volume", "c0", "energy", "area", "volume",
+                "tension", "pressure", "elements", "degree", "seconds", "converged",
+                "iterations", "kkt_residual", "method", "message", "detected_branch")
+        d = {k: getattr(self, k) for k in keys}
+        for k, v in d.items():
+            if isinstance(v, (np.floating, np.integer, np.bool_)):
+                d[k] = v.item()
+        return d
+
+
+# ------------------------------------------------------------------------------ branches
+def _check_inputs(reduced_volume, c0, branch, elements, degree):
+    if not (np.isfinite(reduced_volume) and 0.0 < reduced_volume <= 1.0):
+        raise ValueError(f"reduced volume must lie in (0, 1], got {reduced_volume}")
+    if not np.isfinite(c0):
+        raise ValueError(f"c0 must be finite, got {c0}")
+    if branch not in BRANCHES:
+        raise ValueError(f"unknown branch {branch!r}; choose one of {', '.join(BRANCHES)}")
+    if int(degree) != degree or degree < 3:
+        raise ValueError(f"degree must be an integer >= 3 (curvature needs C2 splines), got {degree}")
+    if int(elements) != elements or elements < MIN_ELEMENTS:
+        raise ValueError(f"elements must be an integer >= {MIN_ELEMENTS}, got {elements}")
+    if branch in ("stomatocyte", "pear") and reduced_volume >= 1.0:
+        raise ValueError(f"the {branch} branch does not exist at v = 1 (only the sphere does)")
+    if branch == "pear" and c0 == 0.0:
+        raise ValueError("the pear branch needs c0 != 0 (at c0 = 0 there are no stationary pears)")
+
+
+class Solver:
+    """Continuation and Newton for one discretisation (basis) and spontaneous curvature."""
+
+    def __init__(self, basis: SplineBasis, c0: float, penalty: float = DEFAULT_PENALTY,
+                 tol: float = 1e-10):
+        self.basis = basis
+        self.c0 = float(c0)
+        self.penalty = penalty
+        self.tol = tol
+        self.T = pole_map(basis.n)
+        self.E = F.energy(C0=c0)
+        self.iterations = 0
+
+    def x_of(self, P):
+        return np.linalg.lstsq(self.T, np.asarray(P).ravel(), rcond=None)[0]
+
+    def newton(self, x, v, lam=None, extra=()):
+        cons = [area_constraint()]
+        if v < 1.0:
+            cons.append(volume_constraint(v * S0 / 3.0))
+        cons.extend(extra)
+        x, info = kkt_newton(self.basis, self.T, x, cons, self.E, self.penalty, lam=lam,
+                             tol=self.tol)
+        self.iterations += info.iterations
+        return x, info
+
+    def continuation(self, x, v_from, v_to, lam=None, dv=0.05, extra=()):
+        """Follow the branch from a solution at v_from to v_to; return (x, info)."""
+        v, info = v_from, None
+        step = np.sign(v_to - v_from) * dv
+        while True:
+            v_next = v_to if abs(v_to - v) <= abs(step) else v + step
+            xn, info_n = self.newton(x, v_next, lam=lam, extra=extra)
+            if info_n.converged:
+                x, v, info, lam = xn, v_next, info_n, info_n.multipliers
+                if v == v_to:
+                    return x, info
+                step = np.sign(step) * min(abs(step) * 1.5, dv)
+            else:
+                step *= 0.5
+                if abs(step) < 1e-4:
+                    return xn, info_n
+            if info is None and abs(step) < 1e-4:
+                return xn, info_n
+
+    def spheroid(self, v, shape):
+        P = spheroid_for_volume(self.basis, self.T, v, shape)
+        return self.x_of(P)
+
+    def symmetric(self, branch, v):
+        """Prolate or oblate: direct Newton from the spheroid of volume v, else continuation."""
+        x0 = self.spheroid(v, branch)
+        x, info = self.newton(x0, v)
+        if info.converged and classify(self.basis, self.T @ x, self.c0) == branch:
+            return x, info
+        v_start = min(max(v, 0.9), 0.999) if v < 1.0 else v
+        x, info = self.newton(self.spheroid(v_start, branch), v_start)
+        if not info.converged:
+            return x, info
+        return self.continuation(x, v_start, v, lam=info.multipliers)
+
+    def asymmetric(self, branch, v, start_branch, v_start, direction):
+        """Stomatocyte or pear: continuation of the asymmetry from a symmetric shape."""
+        x, info = self.symmetric(start_branch, v_start)
+        if not info.converged:
+            return x, info
+        n = self.basis.n
+        lam = np.append(info.multipliers, 0.0)
+        dalpha = 0.02 * direction
+        alpha = 0.0
+        prev_mult = None
+        for _ in range(200):
+            alpha += dalpha
+            xn, info_n = self.newton(x, v_start, lam=lam, extra=[asymmetry_constraint(n, alpha)])
+            if not info_n.converged:
+                dalpha *= 0.5
+                alpha -= 2 * dalpha
+                if abs(dalpha) < 1e-4:
+                    return xn, info_n
+                continue
+            x, lam = xn, info_n.multipliers
+            mult = lam[-1]
+            if prev_mult is not None and np.sign(mult) != np.sign(prev_mult) or (
+                prev_mult is None and mult * direction > 0
+            ):
+                xr, info_r = self.newton(x, v_start, lam=lam[:-1])
+                if info_r.converged and classify(self.basis, self.T @ xr, self.c0) == branch:
+                    if v_start == v:
+                        return xr, info_r
+                    return self.continuation(xr, v_start, v, lam=info_r.multipliers, dv=0.02)
+            prev_mult = mult
+        return x, KKTInfo(False, 0, np.inf, "asymmetric continuation did not find the branch", lam)
+
+
+def _solve_branch(solver: Solver, branch, v):
+    if v >= 1.0:
+        x0 = solver.spheroid(1.0, "prolate")
+        return solver.newton(x0, 1.0)
+    if branch in ("prolate", "oblate"):
+        return solver.symmetric(branch, v)
+    if branch == "stomatocyte":
+        v_start = min(v, 0.6)
+        # the up-down asymmetric mode of the discocyte: poles move down relative to the rim
+        return solver.asymmetric("stomatocyte", v, "oblate", v_start, direction=-1.0)
+    # pear: the prolate made up-down asymmetric (the sign only picks one of two mirror images)
+    return solver.asymmetric("pear", v, "prolate", v, direction=1.0)
+
+
+def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=None,
+                method="newton", penalty=DEFAULT_PENALTY, tol=1e-10, nquad=None):
+    """Equilibrium shape on ``branch`` at reduced volume v and reduced spontaneous curvature c0.
+
+    Returns an :class:`EquilibriumResult` (energy e = E / 8 pi kappa, multipliers, counters,
+    ``sample(u)``). Raises ValueError for impossible input. ``converged`` is False when Newton
+    did not converge or the shape found is not on the requested branch.
+    At v = 1 the sphere is returned; its tension is the area multiplier alone and p = 0
+    (the two constraint gradients are parallel there, so only one multiplier is determined).
+    """
+    elements = DEFAULT_ELEMENTS if elements is None else elements
+    degree = DEFAULT_DEGREE if degree is None else degree
+    _check_inputs(reduced_volume, c0, branch, elements, degree)
+    if method not in ("newton", "augmented-lagrangian"):
+        raise ValueError(f"unknown method {method!r}; choose newton or augmented-lagrangian")
+    t0 = time.perf_counter()
+    basis = SplineBasis(int(elements), int(degree), nquad=nquad)
+    solver = Solver(basis, c0, penalty=penalty, tol=tol)
+    v = float(reduced_volume)
+    if method == "newton":
+        x, info = _solve_branch(solver, branch, v)
+    else:
+        from .augmented_lagrangian import solve as al_solve
+
+        x, info = al_solve(solver, branch, v)
+    P = solver.T @ x
+    return _result(solver, branch, v, P, info, time.perf_counter() - t0, method)
+
+
+def _result(solver, branch, v, P, info, seconds, method):
+    basis = solver.basis
+    geom = Geometry(basis, P)
+    E = solver.E.value(geom) if _valid(geom) else np.nan
+    lam = info.multipliers
+    tension = float(lam[0]) if lam.size else np.nan
+    pressure = float(-lam[1]) if (v < 1.0 and lam.size > 1) else 0.0
+    detected = classify(basis, P, solver.c0) if _valid(geom) else "invalid"
+    wanted = "sphere" if v >= 1.0 else branch
+    converged = bool(info.converged and detected == wanted)
+    msg = info.message
+    if info.converged and detected != wanted:
+        msg = f"converged to a {detected} shape, not the requested {wanted}"
+    return EquilibriumResult(
+        branch=branch, reduced_volume=v, c0=solver.c0, energy=float(E / (8 * np.pi)),
+        area=float(geom.area), volume=float(geom.volume), tension=tension, pressure=pressure,
+        elements=basis.elements, degree=basis.degree, seconds=seconds, converged=converged,
+        iterations=solver.iterations, kkt_residual=float(info.residual), method=method,
+        message=msg, detected_branch=detected, P=P, basis=basis,
+    )
