@@ -1,0 +1,489 @@
+"""Equilibrium shapes: Newton on the KKT system of E + eps P + sigma (S - S0) - p (V - V0).
+
+Unknowns: the free Hermite DOFs of r(u), z(u) (poles held regular), the tension sigma, the
+pressure p, the multiplier of the translation condition z(0) + z(1) = 0 and, while a
+stomatocyte or pear is being constructed, the multiplier of a temporary asymmetry constraint.
+
+The energy is invariant under reparametrisation; the term eps P removes those null directions.
+P is either the seed's A = int (a')^2 dS (seed 2.4.1) or, by default, the node-spacing
+functional sum_e l_e^2/h_e - L^2, which vanishes whenever the nodes are equidistributed in arc
+length and leaves the tangent lengths to the energy. Measured on the prolate at v = 0.8 (see
+tests/membrane_fem/test_statics.py and the report): with A the error is ~h^4 and depends on eps;
+with the spacing functional it converges faster (~h^5) and does not depend on eps in [1e-2, 1]
+beyond 1e-12 at 64 elements.
+
+Reduced units: kappa = 1, S0 = 4 pi (R0 = 1), e = E / (8 pi), V0 = v 4 pi / 3.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.optimize import brentq
+
+from membrane_fem import constraints as cons
+from membrane_fem import functionals as fn
+from membrane_fem.geometry import DEFAULT_INTORDER, HermiteCurve, make_nodes
+
+BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
+S0 = 4.0 * np.pi
+DEFAULT_ELEMENTS = 32
+DEFAULT_PARAMETRISATION = "spacing"
+DEFAULT_WEIGHTS = {"spacing": 1.0, "seed": 1e-2}
+PATH_PENALTY = 1e-2  # weight of the seed functional while the shape is found (robust Newton)
+DEFAULT_GRADING = 0.0
+DEBUG = False
+SYMMETRY_TOL = 1e-6  # |centroid - pole midpoint| / z extent below this counts as up-down symmetric
+
+
+# --- Newton on the KKT system -------------------------------------------------------------------
+
+@dataclass
+class KKTSolution:
+    x: np.ndarray  # full DOF vector (ndof,)
+    multipliers: np.ndarray  # one per constraint, in order
+    converged: bool
+    iterations: int
+    residual: float  # inf-norm of the KKT residual
+    message: str
+
+
+@dataclass(frozen=True)
+class Penalty:
+    """The parametrisation term ``weight * P`` added to the energy.
+
+    kind "spacing": P = sum_e l_e^2/h_e - L^2 (:func:`membrane_fem.functionals.spacing_penalty`,
+    the default); kind "seed": P = A = int (a')^2 dS (seed 2.4.1).
+    """
+
+    kind: str
+    weight: float
+
+    def parts(self, curve, x, hessian=True):
+        """(gradient (ndof,), Hessian sparse or None, rank-one part (g, coef) or None)."""
+        if self.kind == "spacing":
+            _, g, H, gL = fn.spacing_penalty(curve, x)
+            return self.weight * g, (self.weight * H if hessian else None), (gL, -2.0 * self.weight)
+        if self.kind == "seed":
+            j = fn.jet2(curve, x, "param")
+            g = fn.assemble_gradient(curve, j.g)
+            H = fn.assemble_hessian(curve, j.h) if hessian else None
+            return self.weight * g, (self.weight * H if hessian else None), None
+        raise ValueError(f"unknown parametrisation penalty {self.kind!r}; use 'spacing' or 'seed'")
+
+    def at(self, weight: float) -> "Penalty":
+        return Penalty(self.kind, weight)
+
+
+def _kkt_parts(curve, x, c0, penalty, constraints, mult, hessian=True):
+    """Gradient of the Lagrangian, constraint values and gradients, (optionally) its Hessian.
+
+    Returns (grad L (ndof,), signed constraint values (m,), constraint gradients (m, ndof),
+    Hessian of L without its rank-one part (sparse or None), rank-one part (g, coef) or None).
+    """
+    jE = fn.jet2(curve, x, "energy", c0=c0)
+    G = jE.g.copy()
+    D = jE.h.copy() if hessian else None
+    cvals, cgrads = [], []
+    for c, m in zip(constraints, mult):
+        j = c.jet(curve, x)
+        cval = c.value(curve, x) if j is None else float(np.sum(j.v * curve.basis.dx)) - c.target
+        cvals.append(c.sign * cval)  # row sign * c keeps the KKT matrix symmetric
+        cgrads.append(c.gradient(curve, x, j))
+        if j is not None:
+            G += (c.sign * m) * j.g
+            if hessian:
+                D += (c.sign * m) * j.h
+    gL = fn.assemble_gradient(curve, G)
+    # linear constraints contribute to grad L directly
+    for c, m, g in zip(constraints, mult, cgrads):
+        if c.density == "midpoint":
+            gL = gL + c.sign * m * g
+    Hs = fn.assemble_hessian(curve, D) if hessian else None
+    gP, HP, rank1 = penalty.parts(curve, x, hessian)
+    gL = gL + gP
+    if hessian:
+        Hs = Hs + HP
+    return gL, np.array(cvals), np.array(cgrads), Hs, rank1
+
+
+def _residual(gL, cvals, free):
+    return np.concatenate([gL[free], cvals])
+
+
+def initial_multipliers(curve, x, c0, penalty, constraints):
+    """Least-squares multipliers for a given shape: min |grad E + sum sign m grad c|."""
+    zeros = np.zeros(len(constraints))
+    gL, _, cg, _, _ = _kkt_parts(curve, x, c0, penalty, constraints, zeros, hessian=False)
+    A = (cg * np.array([c.sign for c in constraints])[:, None])[:, curve.free].T
+    m, *_ = np.linalg.lstsq(A, -gL[curve.free], rcond=None)
+    return m
+
+
+def newton_kkt(curve: HermiteCurve, x0, c0, penalty, constraints, mult0=None, tol=1e-10,
+               maxiter=60) -> KKTSolution:
+    """Newton with a backtracking line search on |R|_2 of the KKT residual R."""
+    free = curve.free
+    x = np.array(x0, dtype=float)
+    mult = initial_multipliers(curve, x, c0, penalty, constraints) if mult0 is None \
+        else np.array(mult0, dtype=float)
+    signs = np.array([c.sign for c in constraints])
+    gL, cv, cg, Hs, rank1 = _kkt_parts(curve, x, c0, penalty, constraints, mult)
+    R = _residual(gL, cv, free)
+    norm = np.linalg.norm(R)
+    nf = free.size
+    nm = len(constraints)
+    message = "maximum number of iterations reached"
+    converged = False
+    it = 0
+    for it in range(1, maxiter + 1):
+        J = sp.csr_matrix((cg * signs[:, None])[:, free])
+        if rank1 is None:
+            K = sp.bmat([[Hs[free][:, free], J.T], [J, None]], format="csc")
+            rhs = -R
+        else:
+            # H + c g g^T as a bordered system: [[H, g], [g^T, -1/c]] (t = c g^T dx eliminated)
+            g1 = sp.csr_matrix(rank1[0][free][None, :])
+            K = sp.bmat([[Hs[free][:, free], J.T, g1.T], [J, None, None],
+                         [g1, None, sp.csr_matrix([[-1.0 / rank1[1]]])]], format="csc")
+            rhs = np.append(-R, 0.0)
+        try:
+            step = spla.spsolve(K, rhs)[:nf + nm]
+        except RuntimeError as exc:  # singular factor
+            message = f"singular KKT matrix ({exc})"
+            break
+        if not np.all(np.isfinite(step)):
+            message = "singular KKT matrix"
+            break
+        alpha = 1.0
+        accepted = False
+        while alpha > 1e-6:
+            xt = x.copy()
+            xt[free] += alpha * step[:nf]
+            mt = mult + alpha * step[nf:]
+            with np.errstate(all="ignore"):
+                gLt, cvt, cgt, _, _ = _kkt_parts(curve, xt, c0, penalty, constraints, mt,
+                                              hessian=False)
+                Rt = _residual(gLt, cvt, free)
+                nt = np.linalg.norm(Rt)
+            if np.isfinite(nt) and (nt <= (1.0 - 1e-4 * alpha) * norm or nt < tol):
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            if np.linalg.norm(R, np.inf) < 100 * tol:
+                converged = True
+                message = "residual at rounding level"
+            else:
+                message = "line search failed"
+            break
+        x, mult = xt, mt
+        gL, cv, cg, Hs, rank1 = _kkt_parts(curve, x, c0, penalty, constraints, mult)
+        R = _residual(gL, cv, free)
+        norm = np.linalg.norm(R)
+        if np.linalg.norm(R, np.inf) < tol:
+            converged = True
+            message = "converged"
+            break
+    return KKTSolution(x, mult, converged, it, float(np.linalg.norm(R, np.inf)), message)
+
+
+# --- initial shapes ------------------------------------------------------------------------------
+
+_GAUSS200 = np.polynomial.legendre.leggauss(200)
+
+
+def _spheroid_sv(ratio: float):
+    """Area and volume of the spheroid with equatorial radius 1 and half-axis ``ratio``."""
+    t, w = _GAUSS200
+    th = 0.5 * np.pi * (t + 1.0)
+    w = 0.5 * np.pi * w
+    r, dr = np.sin(th), np.cos(th)
+    dz = ratio * np.sin(th)
+    S = np.sum(w * 2.0 * np.pi * r * np.hypot(dr, dz))
+    V = np.sum(w * np.pi * r * r * dz)
+    return S, V
+
+
+def _reduced_volume(S, V):
+    return V / (4.0 * np.pi / 3.0 * (S / (4.0 * np.pi)) ** 1.5)
+
+
+def spheroid(curve: HermiteCurve, reduced_volume: float, kind: str) -> np.ndarray:
+    """Hermite interpolant of the spheroid (area 4 pi) of the given reduced volume.
+
+    ``kind`` "prolate" (polar half-axis longer) or "oblate"; r = A sin(pi u), z = -C cos(pi u).
+    """
+    v = reduced_volume
+    if v >= 1.0:
+        ratio = 1.0
+    elif kind == "prolate":
+        ratio = brentq(lambda q: _reduced_volume(*_spheroid_sv(q)) - v, 1.0, 1e3)
+    else:
+        ratio = brentq(lambda q: _reduced_volume(*_spheroid_sv(q)) - v, 1e-4, 1.0)
+    S, _ = _spheroid_sv(ratio)
+    A = np.sqrt(4.0 * np.pi / S)
+    C = ratio * A
+
+    # arc-length parametrisation: u = s(theta)/L, theta the polar angle of r = A sin, z = -C cos
+    th = np.linspace(0.0, np.pi, 4001)
+    speed = np.hypot(A * np.cos(th), C * np.sin(th))
+    s_arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(th))])
+    L = s_arc[-1]
+
+    def curve_fn(u):
+        t = np.interp(u * L, s_arc, th)
+        dt = L / np.hypot(A * np.cos(t), C * np.sin(t))
+        return A * np.sin(t), -C * np.cos(t), A * np.cos(t) * dt, C * np.sin(t) * dt
+
+    return curve.interpolate(curve_fn)
+
+
+# --- branch recognition --------------------------------------------------------------------------
+
+def shape_metrics(curve: HermiteCurve, x: np.ndarray, samples: int = 2001) -> dict:
+    """Geometric descriptors used to recognise the branch (lengths in R0 = 1 units)."""
+    u = np.linspace(0.0, 1.0, samples)
+    r, z = curve.sample(x, u)
+    zext = float(z.max() - z.min())
+    Z = fn.value(curve, x, "zmoment")
+    S = fn.value(curve, x, "area")
+    mid = 0.5 * (z[0] + z[-1])
+    asym = (Z / S - mid) / zext
+    monotone = bool(np.all(np.diff(z) >= -1e-12 * zext))
+    return {"z_extent": zext, "max_r": float(r.max()), "asymmetry": float(asym),
+            "z_monotone": monotone, "north_below_top": float(z.max() - z[-1]),
+            "r_min_interior": float(r[1:-1].min())}
+
+
+def _is_branch(curve, x, branch) -> bool:
+    """The shape is a valid meridian (r > 0 inside) of the requested branch."""
+    m = shape_metrics(curve, x)
+    return m["r_min_interior"] > 0.0 and classify(m) == branch
+
+
+def classify(metrics: dict) -> str:
+    """Branch name from the geometry (PHYSICS.md rules)."""
+    if abs(metrics["asymmetry"]) < SYMMETRY_TOL:
+        return "prolate" if metrics["z_extent"] > 2.0 * metrics["max_r"] else "oblate"
+    return "pear" if metrics["z_monotone"] else "stomatocyte"
+
+
+# --- results -------------------------------------------------------------------------------------
+
+@dataclass
+class EquilibriumResult:
+    """An equilibrium shape of the FEM solver; ``sample(u)`` evaluates at parameters u in [0, 1]."""
+
+    branch: str
+    reduced_volume: float
+    c0: float
+    energy: float
+    area: float
+    volume: float
+    tension: float
+    pressure: float
+    elements: int
+    degree: int
+    seconds: float
+    converged: bool
+    iterations: int
+    kkt_residual: float
+    message: str
+    branch_detected: str
+    parametrisation: str
+    penalty: float
+    grading: float
+    curve: HermiteCurve = field(repr=False)
+    x: np.ndarray = field(repr=False)
+    metrics: dict = field(default_factory=dict, repr=False)
+
+    solver = "fem"
+
+    def to_dict(self) -> dict:
+        keys = ("branch", "reduced_volume", "c0", "energy", "area", "volume", "tension",
+                "pressure", "elements", "degree", "seconds", "converged", "iterations",
+                "kkt_residual", "message", "branch_detected", "parametrisation", "penalty",
+                "grading")
+        d = {"solver": self.solver}
+        d.update({k: getattr(self, k) for k in keys})
+        d["reduced_volume_computed"] = _reduced_volume(self.area, self.volume)
+        return d
+
+    def sample(self, u):
+        """(r, z) at parameters u in [0, 1] (the Hermite parameter, not arc length)."""
+        return self.curve.sample(self.x, u)
+
+
+def _result(branch, v, c0, curve, sol, mults_named, t0, penalty, grading, iterations):
+    x = sol.x
+    E = fn.energy(curve, x, c0)
+    S = fn.area(curve, x)
+    V = fn.volume(curve, x)
+    metrics = shape_metrics(curve, x)
+    detected = classify(metrics)
+    ok = sol.converged and (detected == branch or v >= 1.0) and metrics["r_min_interior"] > 0.0
+    msg = sol.message
+    if sol.converged and not ok:
+        msg = (f"converged to a {detected} shape, not the requested {branch}"
+               if detected != branch else "the meridian crosses the axis (r <= 0 inside)")
+    return EquilibriumResult(
+        branch=branch, reduced_volume=v, c0=c0, energy=E / (8.0 * np.pi), area=S, volume=V,
+        tension=mults_named.get("area", np.nan), pressure=mults_named.get("volume", 0.0),
+        elements=curve.elements, degree=3, seconds=time.perf_counter() - t0, converged=bool(ok),
+        iterations=iterations, kkt_residual=sol.residual, message=msg, branch_detected=detected,
+        parametrisation=penalty.kind, penalty=penalty.weight, grading=grading, curve=curve, x=x,
+        metrics=metrics)
+
+
+def _validate(reduced_volume, c0, branch, elements, degree):
+    v = float(reduced_volume)
+    if not (np.isfinite(v) and 0.0 < v <= 1.0):
+        raise ValueError(f"reduced volume must lie in (0, 1], got {reduced_volume}")
+    if not np.isfinite(c0):
+        raise ValueError(f"c0 must be finite, got {c0}")
+    if branch not in BRANCHES:
+        raise ValueError(f"unknown branch {branch!r}; choose one of {', '.join(BRANCHES)}")
+    if degree is not None and degree != 3:
+        raise ValueError(f"the FEM solver uses cubic Hermite elements: degree must be 3, got {degree}")
+    if elements is not None and (int(elements) != elements or elements < 4):
+        raise ValueError(f"need at least 4 elements, got {elements}")
+    if v >= 1.0 and branch in ("stomatocyte", "pear"):
+        raise ValueError(f"the {branch} branch does not exist at v = 1 (only the sphere does)")
+    if branch == "pear" and c0 == 0.0:
+        raise ValueError("the pear branch needs c0 != 0")
+    return v
+
+
+def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=None, *,
+                parametrisation=DEFAULT_PARAMETRISATION, penalty=None, grading=DEFAULT_GRADING,
+                intorder=DEFAULT_INTORDER, tol=1e-10) -> EquilibriumResult:
+    """Equilibrium shape of reduced volume v and reduced spontaneous curvature c0 on a branch.
+
+    ``elements`` cubic Hermite elements (default 32) on a mesh of u in [0, 1] (``grading`` > 0
+    refines toward the poles, < 0 toward the equator); ``degree`` must be None or 3.
+    ``parametrisation`` "spacing" (default: node-spacing functional, weight ``penalty``, default
+    1) or "seed" (A = int (a')^2 dS, default weight 1e-2). The path to the shape (spheroid,
+    continuation, asymmetry push) always runs with the seed functional at weight PATH_PENALTY,
+    which is robust; the final Newton solve uses the requested parametrisation.
+    At v = 1 the sphere is the only admissible shape and the area and volume gradients are
+    parallel: only the area is constrained, p = 0 is reported and sigma comes from the area alone
+    (c0 (1 - c0/2) in the continuum). ``result.sample(u)`` evaluates at the Hermite parameter u.
+    """
+    t0 = time.perf_counter()
+    v = _validate(reduced_volume, c0, branch, elements, degree)
+    n = DEFAULT_ELEMENTS if elements is None else int(elements)
+    if parametrisation not in DEFAULT_WEIGHTS:
+        raise ValueError(f"unknown parametrisation {parametrisation!r}; use 'spacing' or 'seed'")
+    eps = DEFAULT_WEIGHTS[parametrisation] if penalty is None else float(penalty)
+    if not (np.isfinite(eps) and eps > 0.0):
+        raise ValueError(f"penalty must be positive, got {penalty}")
+    final = Penalty(parametrisation, eps)
+    path = Penalty("seed", PATH_PENALTY)
+    curve = HermiteCurve(make_nodes(n, grading), intorder=intorder)
+    V0 = v * 4.0 * np.pi / 3.0
+
+    if v >= 1.0:
+        cl = [cons.area(S0), cons.translation()]
+        names = ("area", "translation")
+        sol = newton_kkt(curve, spheroid(curve, 1.0, "prolate"), c0, path, cl, tol=tol)
+        its = sol.iterations
+    else:
+        cl = [cons.area(S0), cons.volume(V0), cons.translation()]
+        names = ("area", "volume", "translation")
+        if branch in ("prolate", "oblate"):
+            sol, its = _symmetric_branch(curve, v, c0, branch, path, cl, tol)
+        else:
+            sol, its = _asymmetric_branch(curve, v, c0, branch, path, cl, tol)
+    if sol.converged and final != path:
+        sol = newton_kkt(curve, sol.x, c0, final, cl, mult0=sol.multipliers, tol=tol)
+        its += sol.iterations
+    named = dict(zip(names, sol.multipliers))
+    return _result(branch, v, c0, curve, sol, named, t0, final, grading, its)
+
+
+def continuation(curve, x, mult, start, end, penalty, tol, extra=(), max_halvings=8):
+    """Follow (v, c0) linearly from ``start`` (where x, mult solve the KKT system) to ``end``.
+
+    Adaptive steps: halve after a failed Newton solve, double after an easy one. Returns the
+    last KKTSolution (converged at ``end`` or the failure) and the total Newton iterations.
+    """
+    (v_a, c_a), (v_b, c_b) = start, end
+    t, dt, its = 0.0, 1.0, 0
+    sol = None
+    halvings = 0
+    while t < 1.0:
+        tn = min(1.0, t + dt)
+        vk, ck = v_a + tn * (v_b - v_a), c_a + tn * (c_b - c_a)
+        cl = [cons.area(S0), cons.volume(vk * 4.0 * np.pi / 3.0), cons.translation(), *extra]
+        sk = newton_kkt(curve, x, ck, penalty, cl, mult0=mult, tol=tol, maxiter=25)
+        its += sk.iterations
+        if DEBUG:
+            print(f"continuation t={tn:.4f} v={vk:.5f} c0={ck:.4f} conv={sk.converged} "
+                  f"its={sk.iterations} res={sk.residual:.2e}")
+        if sk.converged:
+            t, x, mult, sol = tn, sk.x, sk.multipliers, sk
+            if sk.iterations <= 5:
+                dt *= 2.0
+        else:
+            dt *= 0.5
+            halvings += 1
+            if halvings > max_halvings + 4 or dt < 1e-3:
+                return sk, its
+    return sol, its
+
+
+def _symmetric_branch(curve, v, c0, branch, penalty, base, tol):
+    """Newton from the spheroid of volume v; if that fails or lands on another branch,
+    continuation in (v, c0) from (0.97, 0)."""
+    x0 = spheroid(curve, v, branch)
+    sol = newton_kkt(curve, x0, c0, penalty, base, tol=tol, maxiter=30)
+    its = sol.iterations
+    # Newton on the KKT system is not a descent method: accept its result only if it is the
+    # requested branch and lies below the spheroid it started from
+    if sol.converged and _is_branch(curve, sol.x, branch) \
+            and fn.energy(curve, sol.x, c0) < fn.energy(curve, x0, c0):
+        return sol, its
+    v_start = max(0.97, v)
+    s0 = newton_kkt(curve, spheroid(curve, v_start, branch), 0.0, penalty,
+                    [cons.area(S0), cons.volume(v_start * 4.0 * np.pi / 3.0), cons.translation()],
+                    tol=tol)
+    its += s0.iterations
+    if not s0.converged:
+        return s0, its
+    sol, k = continuation(curve, s0.x, s0.multipliers, (v_start, 0.0), (v, c0), penalty, tol)
+    return sol, its + k
+
+
+def _asymmetric_branch(curve, v, c0, branch, penalty, base, tol):
+    """Stomatocyte (from the oblate) or pear (from the prolate) by a temporary asymmetry constraint.
+
+    The asymmetry (area-weighted mean height minus pole midpoint) is continued from 0 to a value
+    on the requested branch, then the constraint is released and Newton runs on the base system.
+    """
+    parent = "oblate" if branch == "stomatocyte" else "prolate"
+    sol, its = _symmetric_branch(curve, v, c0, parent, penalty, base, tol)
+    if not sol.converged:
+        return sol, its
+    x, mult = sol.x, sol.multipliers
+    # push: the stomatocyte invaginates at the north pole (mean height above the pole midpoint)
+    sign = 1.0
+    offsets = sign * np.linspace(0.02, 0.3, 15)
+    best = None
+    for off in offsets:
+        cl = base + [cons.asymmetry(off, S0)]
+        sk = newton_kkt(curve, x, c0, penalty, cl, mult0=np.append(mult, 0.0), tol=tol)
+        its += sk.iterations
+        if not sk.converged:
+            break
+        x, mult = sk.x, sk.multipliers[:3]
+        # release and see where Newton goes
+        sr = newton_kkt(curve, x, c0, penalty, base, mult0=mult, tol=tol)
+        its += sr.iterations
+        if sr.converged and _is_branch(curve, sr.x, branch):
+            return sr, its
+        best = sr
+    return (best if best is not None else sol), its
