@@ -243,28 +243,43 @@ def length_density(q):
     return _sqrt(dr * dr + dz * dz)
 
 
+def monitor_density(q, scale: float = 0.0):
+    """Curvature-weighted arc length a sqrt(1 + scale^2 (k1^2 + k2^2)) (scale in R0 units).
+
+    Written as sqrt(a^2 + scale^2 (b^2/a^4 + z'^2/r^2)); scale = 0 is plain arc length.
+    """
+    r, dr, ddr, _, dz, ddz = q
+    a2 = dr * dr + dz * dz
+    if scale == 0.0:
+        return _sqrt(a2)
+    b = dr * ddz - ddr * dz
+    return _sqrt(a2 + scale * scale * (b * b / (a2 * a2) + dz * dz / (r * r)))
+
+
 DENSITIES["length"] = length_density
+DENSITIES["monitor"] = monitor_density
 
 
-def element_lengths(curve, x) -> np.ndarray:
-    """Arc length of each element, shape (nelems,)."""
-    a = length_density(curve.jet(x))
-    return np.sum(a * curve.basis.dx, axis=1)
+def element_lengths(curve, x, scale: float = 0.0) -> np.ndarray:
+    """(Curvature-weighted) arc length of each element, shape (nelems,)."""
+    w = monitor_density(curve.jet(x), scale)
+    return np.sum(w * curve.basis.dx, axis=1)
 
 
-def spacing_penalty(curve, x):
+def spacing_penalty(curve, x, scale: float = 0.0):
     """Node-spacing functional P = sum_e l_e^2 / h_e - L^2 >= 0 (Cauchy-Schwarz, sum h_e = 1).
 
-    ``l_e`` is the arc length of element e, ``h_e`` its length in u, ``L = sum_e l_e``.
-    P = 0 exactly when the nodes are equidistributed in arc length (l_e = L h_e). It fixes where
-    the nodes sit along the curve (the soft reparametrisation modes of the discrete energy) but,
-    unlike A = int (a')^2 dS, leaves the speed inside each element and the nodal tangent lengths
-    to the energy, which is what makes cubic Hermite curves geometrically accurate.
+    ``l_e`` is the (curvature-weighted, see :func:`monitor_density`) arc length of element e,
+    ``h_e`` its length in u, ``L = sum_e l_e``. P = 0 exactly when the nodes equidistribute it
+    (l_e = L h_e). It fixes where the nodes sit along the curve (the soft reparametrisation modes
+    of the discrete energy) but, unlike A = int (a')^2 dS, leaves the speed inside each element and
+    the nodal tangent lengths to the energy, which is what makes cubic Hermite curves
+    geometrically accurate.
 
     Returns (P, gradient (ndof,), Hessian without its rank-one part (ndof, ndof) sparse, gL),
     the full Hessian being ``H - 2 gL gL^T`` with gL = dL/dx (ndof,).
     """
-    j = DENSITIES["length"](Jet2.variables(curve.jet(x)))
+    j = monitor_density(Jet2.variables(curve.jet(x)), scale)
     dx = curve.basis.dx
     h = curve.mesh.p[0, curve.mesh.t[1]] - curve.mesh.p[0, curve.mesh.t[0]]
     le = np.sum(j.v * dx, axis=1)
@@ -277,8 +292,10 @@ def spacing_penalty(curve, x):
     b = curve.basis
     ed = b.element_dofs  # (4, nelems)
     loc = []
-    for blk in (1, 4):  # a depends on r' (slot 1) and z' (slot 4) only
-        loc += [np.sum(j.g[blk] * b.basis[k][0].grad[0] * dx, axis=1) for k in range(4)]
+    for off in (0, 3):
+        for k in range(4):
+            s = _slots(b.basis[k][0])
+            loc.append(np.sum(sum(j.g[off + i] * s[i] for i in range(3)) * dx, axis=1))
     loc = np.array(loc)  # (8, nelems): d l_e / d(local dof)
     dofs = np.concatenate([ed, ed + curve.nfield])  # (8, nelems)
     vals = (2.0 / h)[None, None, :] * loc[:, None, :] * loc[None, :, :]

@@ -30,12 +30,18 @@ from membrane_fem.geometry import DEFAULT_INTORDER, HermiteCurve, make_nodes
 
 BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
 S0 = 4.0 * np.pi
-DEFAULT_ELEMENTS = 32
+DEFAULT_ELEMENTS = {"stomatocyte": 64}  # 32 for the other branches
 DEFAULT_PARAMETRISATION = "spacing"
 DEFAULT_WEIGHTS = {"spacing": 1.0, "seed": 1e-2}
 PATH_PENALTY = 1e-2  # weight of the seed functional while the shape is found (robust Newton)
+PATH_PENALTY_STOMATOCYTE = 3e-2  # measured: more robust from the cup guess
+CUP_ANGLES = (55.0, 65.0, 60.0)  # rim angles (degrees) of the stomatocyte guesses, tried in turn
+NECK_MIN = 0.01  # a neck thinner than this (R0 units) counts as pinched: not a valid shape
+MONITOR_SCALE = {"stomatocyte": 0.3}  # curvature weight of the node spacing (default 0)
+SEED_FADE = (1e-2, 1e-3, 1e-4)  # seed weights alongside the spacing term on the way to it alone
 DEFAULT_GRADING = 0.0
 DEBUG = False
+STEP_TOL = 1e-11  # relative size of a Newton correction at rounding level
 SYMMETRY_TOL = 1e-6  # |centroid - pole midpoint| / z extent below this counts as up-down symmetric
 
 
@@ -53,29 +59,41 @@ class KKTSolution:
 
 @dataclass(frozen=True)
 class Penalty:
-    """The parametrisation term ``weight * P`` added to the energy.
+    """The parametrisation term ``spacing * P_s + seed * A`` added to the energy.
 
-    kind "spacing": P = sum_e l_e^2/h_e - L^2 (:func:`membrane_fem.functionals.spacing_penalty`,
-    the default); kind "seed": P = A = int (a')^2 dS (seed 2.4.1).
+    P_s = sum_e l_e^2/h_e - L^2 (:func:`membrane_fem.functionals.spacing_penalty`, with the
+    curvature weight ``scale``); A = int (a')^2 dS (seed 2.4.1). Weights are >= 0.
     """
 
-    kind: str
-    weight: float
+    spacing: float = 0.0
+    seed: float = 0.0
+    scale: float = 0.0
+
+    @property
+    def kind(self) -> str:
+        return "spacing" if self.spacing > 0.0 else "seed"
+
+    @property
+    def weight(self) -> float:
+        return self.spacing if self.spacing > 0.0 else self.seed
 
     def parts(self, curve, x, hessian=True):
         """(gradient (ndof,), Hessian sparse or None, rank-one part (g, coef) or None)."""
-        if self.kind == "spacing":
-            _, g, H, gL = fn.spacing_penalty(curve, x)
-            return self.weight * g, (self.weight * H if hessian else None), (gL, -2.0 * self.weight)
-        if self.kind == "seed":
+        g = np.zeros(curve.ndof)
+        H = sp.csr_matrix((curve.ndof, curve.ndof)) if hessian else None
+        rank1 = None
+        if self.spacing > 0.0:
+            _, gs, Hs, gL = fn.spacing_penalty(curve, x, self.scale)
+            g = g + self.spacing * gs
+            if hessian:
+                H = H + self.spacing * Hs
+            rank1 = (gL, -2.0 * self.spacing)
+        if self.seed > 0.0:
             j = fn.jet2(curve, x, "param")
-            g = fn.assemble_gradient(curve, j.g)
-            H = fn.assemble_hessian(curve, j.h) if hessian else None
-            return self.weight * g, (self.weight * H if hessian else None), None
-        raise ValueError(f"unknown parametrisation penalty {self.kind!r}; use 'spacing' or 'seed'")
-
-    def at(self, weight: float) -> "Penalty":
-        return Penalty(self.kind, weight)
+            g = g + self.seed * fn.assemble_gradient(curve, j.g)
+            if hessian:
+                H = H + self.seed * fn.assemble_hessian(curve, j.h)
+        return g, H, rank1
 
 
 def _kkt_parts(curve, x, c0, penalty, constraints, mult, hessian=True):
@@ -123,72 +141,108 @@ def initial_multipliers(curve, x, c0, penalty, constraints):
     return m
 
 
+def _kkt_solve(Hff, J, rank1, R, mu):
+    """Solve the (bordered) KKT system for the step; mu > 0 adds mu I to the DOF block."""
+    nf, nm = Hff.shape[0], J.shape[0]
+    A = Hff if mu == 0.0 else Hff + mu * sp.identity(nf, format="csr")
+    if rank1 is None:
+        K = sp.bmat([[A, J.T], [J, None]], format="csc")
+        rhs = -R
+    else:
+        # H + c g g^T as a bordered system [[H, g], [g^T, -1/c]] (t = c g^T dx eliminated)
+        g1 = sp.csr_matrix(rank1[0][None, :])
+        K = sp.bmat([[A, J.T, g1.T], [J, None, None],
+                     [g1, None, sp.csr_matrix([[-1.0 / rank1[1]]])]], format="csc")
+        rhs = np.append(-R, 0.0)
+    with np.errstate(all="ignore"):
+        try:
+            step = spla.spsolve(K, rhs)[:nf + nm]
+        except RuntimeError:  # singular factor
+            return None
+    return step if np.all(np.isfinite(step)) else None
+
+
 def newton_kkt(curve: HermiteCurve, x0, c0, penalty, constraints, mult0=None, tol=1e-10,
                maxiter=60) -> KKTSolution:
-    """Newton with a backtracking line search on |R|_2 of the KKT residual R."""
+    """Newton on the KKT system, globalised on the residual norm |R|_2.
+
+    Each iteration backtracks along the Newton step until |R| decreases; if no step length
+    does, Levenberg-Marquardt steps (mu I added to the Hessian block, mu increasing).
+    Converged when |R|_inf < tol, or when |R|_inf < 1000 tol and the Newton correction of the
+    DOFs is below STEP_TOL relative (rounding level on fine meshes), or when no decrease is
+    possible below 100 tol.
+    """
     free = curve.free
     x = np.array(x0, dtype=float)
     mult = initial_multipliers(curve, x, c0, penalty, constraints) if mult0 is None \
         else np.array(mult0, dtype=float)
     signs = np.array([c.sign for c in constraints])
-    gL, cv, cg, Hs, rank1 = _kkt_parts(curve, x, c0, penalty, constraints, mult)
-    R = _residual(gL, cv, free)
-    norm = np.linalg.norm(R)
     nf = free.size
-    nm = len(constraints)
+
+    def evaluate(xv, mv, hessian):
+        with np.errstate(all="ignore"):
+            parts = _kkt_parts(curve, xv, c0, penalty, constraints, mv, hessian=hessian)
+        Rv = _residual(parts[0], parts[1], free)
+        nv = np.linalg.norm(Rv)
+        return parts, Rv, (nv if np.isfinite(nv) else np.inf)
+
+    def trial(step, alpha):
+        xt = x.copy()
+        xt[free] += alpha * step[:nf]
+        mt = mult + alpha * step[nf:]
+        _, _, nt = evaluate(xt, mt, False)
+        return xt, mt, nt
+
+    (gL, cv, cg, Hs, rank1), R, norm = evaluate(x, mult, True)
     message = "maximum number of iterations reached"
-    converged = False
+    converged = np.linalg.norm(R, np.inf) < tol
     it = 0
-    for it in range(1, maxiter + 1):
+    while not converged and it < maxiter:
+        it += 1
         J = sp.csr_matrix((cg * signs[:, None])[:, free])
-        if rank1 is None:
-            K = sp.bmat([[Hs[free][:, free], J.T], [J, None]], format="csc")
-            rhs = -R
-        else:
-            # H + c g g^T as a bordered system: [[H, g], [g^T, -1/c]] (t = c g^T dx eliminated)
-            g1 = sp.csr_matrix(rank1[0][free][None, :])
-            K = sp.bmat([[Hs[free][:, free], J.T, g1.T], [J, None, None],
-                         [g1, None, sp.csr_matrix([[-1.0 / rank1[1]]])]], format="csc")
-            rhs = np.append(-R, 0.0)
-        try:
-            step = spla.spsolve(K, rhs)[:nf + nm]
-        except RuntimeError as exc:  # singular factor
-            message = f"singular KKT matrix ({exc})"
+        Hff = Hs[free][:, free]
+        r1 = None if rank1 is None else (rank1[0][free], rank1[1])
+        step = _kkt_solve(Hff, J, r1, R, 0.0)
+        if step is not None and np.max(np.abs(step[:nf])) < STEP_TOL * max(1.0, np.max(np.abs(x))) \
+                and np.linalg.norm(R, np.inf) < 1e3 * tol:
+            # the Newton correction is at rounding level: the residual cannot improve further
+            converged = True
+            message = "Newton step at rounding level"
             break
-        if not np.all(np.isfinite(step)):
-            message = "singular KKT matrix"
-            break
-        alpha = 1.0
-        accepted = False
-        while alpha > 1e-6:
-            xt = x.copy()
-            xt[free] += alpha * step[:nf]
-            mt = mult + alpha * step[nf:]
-            with np.errstate(all="ignore"):
-                gLt, cvt, cgt, _, _ = _kkt_parts(curve, xt, c0, penalty, constraints, mt,
-                                              hessian=False)
-                Rt = _residual(gLt, cvt, free)
-                nt = np.linalg.norm(Rt)
-            if np.isfinite(nt) and (nt <= (1.0 - 1e-4 * alpha) * norm or nt < tol):
-                accepted = True
-                break
-            alpha *= 0.5
-        if not accepted:
+        accepted = None
+        if step is not None:
+            alpha = 1.0
+            while alpha > 1e-6:
+                xt, mt, nt = trial(step, alpha)
+                if nt <= (1.0 - 1e-4 * alpha) * norm:
+                    accepted = (xt, mt)
+                    break
+                alpha *= 0.5
+        if accepted is None:
+            scale = float(np.mean(np.abs(Hff.diagonal()))) or 1.0
+            for mu in scale * 10.0 ** np.arange(-6.0, 3.0, 1.5):
+                sl = _kkt_solve(Hff, J, r1, R, mu)
+                if sl is None:
+                    continue
+                xt, mt, nt = trial(sl, 1.0)
+                if nt <= (1.0 - 1e-4) * norm:
+                    accepted = (xt, mt)
+                    break
+        if accepted is None:
             if np.linalg.norm(R, np.inf) < 100 * tol:
                 converged = True
                 message = "residual at rounding level"
             else:
-                message = "line search failed"
+                message = "no step decreases the KKT residual"
             break
-        x, mult = xt, mt
-        gL, cv, cg, Hs, rank1 = _kkt_parts(curve, x, c0, penalty, constraints, mult)
-        R = _residual(gL, cv, free)
-        norm = np.linalg.norm(R)
+        x, mult = accepted
+        (gL, cv, cg, Hs, rank1), R, norm = evaluate(x, mult, True)
         if np.linalg.norm(R, np.inf) < tol:
             converged = True
             message = "converged"
-            break
-    return KKTSolution(x, mult, converged, it, float(np.linalg.norm(R, np.inf)), message)
+    if converged and message.startswith("maximum"):
+        message = "converged"
+    return KKTSolution(x, mult, bool(converged), it, float(np.linalg.norm(R, np.inf)), message)
 
 
 # --- initial shapes ------------------------------------------------------------------------------
@@ -242,6 +296,78 @@ def spheroid(curve: HermiteCurve, reduced_volume: float, kind: str) -> np.ndarra
     return curve.interpolate(curve_fn)
 
 
+def _cup_pieces(ratio: float, phi: float):
+    """Arc pieces of the cup meridian with outer radius 1: (lengths (3,), evaluator)."""
+    Ro, Ri = 1.0, ratio
+    t = 0.5 * (Ro - Ri)
+    lengths = np.array([Ro * (phi + 0.5 * np.pi), np.pi * t, Ri * (phi + 0.5 * np.pi)])
+    c = (Ro - t) * np.array([np.cos(phi), np.sin(phi)])
+
+    def at(s):
+        """Position (2, n) and unit tangent (2, n) at arc length s (n,)."""
+        s = np.asarray(s, dtype=float)
+        pos = np.empty((2, s.size))
+        tan = np.empty((2, s.size))
+        k0 = s <= lengths[0]
+        k1 = (~k0) & (s <= lengths[0] + lengths[1])
+        k2 = ~(k0 | k1)
+        al = -0.5 * np.pi + s[k0] / Ro
+        pos[:, k0] = Ro * np.array([np.cos(al), np.sin(al)])
+        tan[:, k0] = np.array([-np.sin(al), np.cos(al)])
+        be = phi + (s[k1] - lengths[0]) / t
+        pos[:, k1] = c[:, None] + t * np.array([np.cos(be), np.sin(be)])
+        tan[:, k1] = np.array([-np.sin(be), np.cos(be)])
+        ga = phi - (s[k2] - lengths[0] - lengths[1]) / Ri
+        pos[:, k2] = Ri * np.array([np.cos(ga), np.sin(ga)])
+        tan[:, k2] = np.array([np.sin(ga), -np.cos(ga)])
+        return pos, tan
+
+    return lengths, at
+
+
+def _cup_sv(ratio: float, phi: float):
+    lengths, at = _cup_pieces(ratio, phi)
+    L = lengths.sum()
+    t, w = _GAUSS200
+    # integrate piece by piece (the curvature jumps between pieces)
+    S = V = 0.0
+    edges = np.concatenate([[0.0], np.cumsum(lengths)])
+    for a, b in zip(edges[:-1], edges[1:]):
+        s = a + 0.5 * (b - a) * (t + 1.0)
+        ws = 0.5 * (b - a) * w
+        pos, tan = at(s)
+        S += np.sum(ws * 2.0 * np.pi * pos[0])
+        V += np.sum(ws * np.pi * pos[0] ** 2 * tan[1])
+    return S, V
+
+
+def cup(curve: HermiteCurve, reduced_volume: float, phi: float = np.radians(65.0)) -> np.ndarray:
+    """Hermite interpolant of a cup (stomatocyte guess) of area 4 pi and the given v.
+
+    Meridian: an outer circle arc from the south pole up to polar angle ``phi``, a semicircular
+    rim, and a concentric inner arc down to the north pole, which lies inside, below the rim.
+    The ratio of the inner to the outer radius is solved for v; parametrised by arc length.
+    """
+    lo, hi = 1e-3, 0.999
+    f = lambda q: _reduced_volume(*_cup_sv(q, phi)) - reduced_volume
+    if f(lo) * f(hi) > 0.0:
+        raise ValueError(f"no cup-shaped initial guess at v = {reduced_volume}")
+    ratio = brentq(f, lo, hi)
+    S, _ = _cup_sv(ratio, phi)
+    scale = np.sqrt(4.0 * np.pi / S)
+    lengths, at = _cup_pieces(ratio, phi)
+    L = lengths.sum()
+
+    def curve_fn(u):
+        pos, tan = at(u * L)
+        return scale * pos[0], scale * pos[1], scale * L * tan[0], scale * L * tan[1]
+
+    x = curve.interpolate(curve_fn)
+    shift = 0.5 * (x[curve.south[0]] + x[curve.north[0]])
+    x[curve.z_value] -= shift
+    return x
+
+
 # --- branch recognition --------------------------------------------------------------------------
 
 def shape_metrics(curve: HermiteCurve, x: np.ndarray, samples: int = 2001) -> dict:
@@ -254,15 +380,18 @@ def shape_metrics(curve: HermiteCurve, x: np.ndarray, samples: int = 2001) -> di
     mid = 0.5 * (z[0] + z[-1])
     asym = (Z / S - mid) / zext
     monotone = bool(np.all(np.diff(z) >= -1e-12 * zext))
+    inner = (u >= 0.05) & (u <= 0.95)
     return {"z_extent": zext, "max_r": float(r.max()), "asymmetry": float(asym),
+            "neck": float(r[inner].min()),
             "z_monotone": monotone, "north_below_top": float(z.max() - z[-1]),
             "r_min_interior": float(r[1:-1].min())}
 
 
 def _is_branch(curve, x, branch) -> bool:
-    """The shape is a valid meridian (r > 0 inside) of the requested branch."""
+    """The shape is a valid meridian of the requested branch: r > 0 inside and no neck pinched
+    to the axis (min r over u in [0.05, 0.95] above NECK_MIN)."""
     m = shape_metrics(curve, x)
-    return m["r_min_interior"] > 0.0 and classify(m) == branch
+    return m["r_min_interior"] > 0.0 and m["neck"] > NECK_MIN and classify(m) == branch
 
 
 def classify(metrics: dict) -> str:
@@ -325,11 +454,12 @@ def _result(branch, v, c0, curve, sol, mults_named, t0, penalty, grading, iterat
     V = fn.volume(curve, x)
     metrics = shape_metrics(curve, x)
     detected = classify(metrics)
-    ok = sol.converged and (detected == branch or v >= 1.0) and metrics["r_min_interior"] > 0.0
+    ok = sol.converged and (detected == branch or v >= 1.0) and metrics["r_min_interior"] > 0.0 \
+        and metrics["neck"] > NECK_MIN
     msg = sol.message
     if sol.converged and not ok:
         msg = (f"converged to a {detected} shape, not the requested {branch}"
-               if detected != branch else "the meridian crosses the axis (r <= 0 inside)")
+               if detected != branch else "the meridian touches or crosses the axis inside")
     return EquilibriumResult(
         branch=branch, reduced_volume=v, c0=c0, energy=E / (8.0 * np.pi), area=S, volume=V,
         tension=mults_named.get("area", np.nan), pressure=mults_named.get("volume", 0.0),
@@ -359,7 +489,8 @@ def _validate(reduced_volume, c0, branch, elements, degree):
 
 
 def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=None, *,
-                parametrisation=DEFAULT_PARAMETRISATION, penalty=None, grading=DEFAULT_GRADING,
+                parametrisation=DEFAULT_PARAMETRISATION, penalty=None, monitor_scale=None,
+                grading=DEFAULT_GRADING,
                 intorder=DEFAULT_INTORDER, tol=1e-10) -> EquilibriumResult:
     """Equilibrium shape of reduced volume v and reduced spontaneous curvature c0 on a branch.
 
@@ -375,14 +506,22 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
     """
     t0 = time.perf_counter()
     v = _validate(reduced_volume, c0, branch, elements, degree)
-    n = DEFAULT_ELEMENTS if elements is None else int(elements)
+    n = DEFAULT_ELEMENTS.get(branch, 32) if elements is None else int(elements)
     if parametrisation not in DEFAULT_WEIGHTS:
         raise ValueError(f"unknown parametrisation {parametrisation!r}; use 'spacing' or 'seed'")
     eps = DEFAULT_WEIGHTS[parametrisation] if penalty is None else float(penalty)
     if not (np.isfinite(eps) and eps > 0.0):
         raise ValueError(f"penalty must be positive, got {penalty}")
-    final = Penalty(parametrisation, eps)
-    path = Penalty("seed", PATH_PENALTY)
+    path = Penalty(seed=PATH_PENALTY_STOMATOCYTE if branch == "stomatocyte" else PATH_PENALTY)
+    if monitor_scale is None:
+        monitor_scale = MONITOR_SCALE.get(branch, 0.0)
+    if parametrisation == "spacing":
+        final = Penalty(spacing=eps, scale=monitor_scale)
+        # homotopy from the path's parametrisation: the seed term fades out
+        schedule = [Penalty(spacing=eps, seed=w, scale=monitor_scale) for w in SEED_FADE] + [final]
+    else:
+        final = Penalty(seed=eps)
+        schedule = [final]
     curve = HermiteCurve(make_nodes(n, grading), intorder=intorder)
     V0 = v * 4.0 * np.pi / 3.0
 
@@ -399,8 +538,13 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
         else:
             sol, its = _asymmetric_branch(curve, v, c0, branch, path, cl, tol)
     if sol.converged and final != path:
-        sol = newton_kkt(curve, sol.x, c0, final, cl, mult0=sol.multipliers, tol=tol)
-        its += sol.iterations
+        for pen in schedule:
+            sol = newton_kkt(curve, sol.x, c0, pen, cl, mult0=sol.multipliers, tol=tol)
+            its += sol.iterations
+            if DEBUG:
+                print(f"penalty {pen}: conv={sol.converged} its={sol.iterations}")
+            if not sol.converged:
+                break
     named = dict(zip(names, sol.multipliers))
     return _result(branch, v, c0, curve, sol, named, t0, final, grading, its)
 
@@ -459,31 +603,47 @@ def _symmetric_branch(curve, v, c0, branch, penalty, base, tol):
 
 
 def _asymmetric_branch(curve, v, c0, branch, penalty, base, tol):
-    """Stomatocyte (from the oblate) or pear (from the prolate) by a temporary asymmetry constraint.
+    """Stomatocyte from a cup-shaped guess; pear from the prolate by a temporary asymmetry push.
 
-    The asymmetry (area-weighted mean height minus pole midpoint) is continued from 0 to a value
-    on the requested branch, then the constraint is released and Newton runs on the base system.
+    Stomatocyte: Newton from :func:`cup` with the rim angles CUP_ANGLES in turn, accepting the
+    first valid stomatocyte (measured: 55 degrees with PATH_PENALTY_STOMATOCYTE converges for
+    16..96 elements at v = 0.55). Pear: the asymmetry (area-weighted mean height minus pole midpoint) is continued from
+    0 with an extra constraint on the prolate of the same (v, c0) and released at each step until
+    Newton without it lands on a pear.
     """
-    parent = "oblate" if branch == "stomatocyte" else "prolate"
-    sol, its = _symmetric_branch(curve, v, c0, parent, penalty, base, tol)
+    if branch == "stomatocyte":
+        its, sol = 0, None
+        for phi in CUP_ANGLES:
+            try:
+                x0 = cup(curve, v, np.radians(phi))
+            except ValueError:
+                continue
+            sol = newton_kkt(curve, x0, c0, penalty, base, tol=tol)
+            its += sol.iterations
+            if sol.converged and _is_branch(curve, sol.x, branch):
+                return sol, its
+        if sol is None:
+            raise ValueError(f"the stomatocyte branch is not available at v = {v} (no cup guess)")
+        return sol, its
+    sol, its = _symmetric_branch(curve, v, c0, "prolate", penalty, base, tol)
     if not sol.converged:
         return sol, its
     x, mult = sol.x, sol.multipliers
-    # push: the stomatocyte invaginates at the north pole (mean height above the pole midpoint)
-    sign = 1.0
-    offsets = sign * np.linspace(0.02, 0.3, 15)
-    best = None
-    for off in offsets:
-        cl = base + [cons.asymmetry(off, S0)]
-        sk = newton_kkt(curve, x, c0, penalty, cl, mult0=np.append(mult, 0.0), tol=tol)
-        its += sk.iterations
+    best = sol
+    for off in np.linspace(0.01, 0.3, 30):
+        for sign in (1.0, -1.0) if off == 0.01 else (direction,):
+            cl = base + [cons.asymmetry(sign * off, S0)]
+            sk = newton_kkt(curve, x, c0, penalty, cl, mult0=np.append(mult, 0.0), tol=tol)
+            its += sk.iterations
+            if sk.converged:
+                direction = sign
+                break
         if not sk.converged:
             break
         x, mult = sk.x, sk.multipliers[:3]
-        # release and see where Newton goes
         sr = newton_kkt(curve, x, c0, penalty, base, mult0=mult, tol=tol)
         its += sr.iterations
         if sr.converged and _is_branch(curve, sr.x, branch):
             return sr, its
         best = sr
-    return (best if best is not None else sol), its
+    return best, its
