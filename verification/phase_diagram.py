@@ -109,13 +109,14 @@ def trace(branch, v_stop=0.45):
 
 # ------------------------------------------------------------------------------ located points
 
-def _e(branch, v):
-    return equilibrium(v, 0.0, branch).energy
+def _e(branch, v, modes=None):
+    return equilibrium(v, 0.0, branch, elements=(modes or {}).get(branch)).energy
 
 
-def crossing(b1, b2, lo, hi):
-    """v in [lo, hi] where e_b1(v) = e_b2(v), at the solver's default resolution."""
-    return optimize.brentq(lambda v: _e(b1, v) - _e(b2, v), lo, hi, xtol=1e-12, rtol=1e-14)
+def crossing(b1, b2, lo, hi, modes=None):
+    """v in [lo, hi] where e_b1(v) = e_b2(v); modes: {branch: N}, default resolution otherwise."""
+    return optimize.brentq(lambda v: _e(b1, v, modes) - _e(b2, v, modes), lo, hi,
+                           xtol=1e-12, rtol=1e-14)
 
 
 def lowest_eigenvalue(branch, v):
