@@ -177,7 +177,7 @@ def jet2(curve, x, name: str, **params) -> Jet2:
 
 
 def _slots(v):
-    return (v.value, v.grad[0], v.hess[0, 0])
+    return (np.asarray(v), v.grad[0], v.hess[0, 0])
 
 
 def assemble_gradient(curve, G: np.ndarray) -> np.ndarray:

@@ -83,7 +83,7 @@ class HermiteCurve:
         out = []
         for field in (x[:self.nfield], x[self.nfield:]):
             loc = field[ed]  # (4, nelems)
-            val = sum(loc[i][:, None] * b.basis[i][0].value for i in range(4))
+            val = sum(loc[i][:, None] * np.asarray(b.basis[i][0]) for i in range(4))
             d1 = sum(loc[i][:, None] * b.basis[i][0].grad[0] for i in range(4))
             d2 = sum(loc[i][:, None] * b.basis[i][0].hess[0, 0] for i in range(4))
             out += [val, d1, d2]

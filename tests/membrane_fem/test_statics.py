@@ -1,0 +1,163 @@
+"""Equilibrium shapes of the FEM solver: sphere orders, identities, branches, agreement with the
+independent reference solver (verification.reference), interface and input checks."""
+import json
+import time
+
+import numpy as np
+import pytest
+
+from membrane_fem import statics
+from membrane_fem.statics import classify, equilibrium, shape_metrics
+from verification.cases import STATIC_CASES
+
+
+def _reference(branch, v, c0):
+    from verification.reference import equilibrium as ref_equilibrium  # may be absent at first
+
+    r = ref_equilibrium(v, c0, branch)
+    assert r.to_dict()["converged"]
+    return r.to_dict()
+
+
+@pytest.fixture(scope="module")
+def references():
+    return {case: _reference(*case) for case in STATIC_CASES}
+
+
+@pytest.fixture(scope="module")
+def fem64():
+    return {case: equilibrium(case[1], case[2], case[0], elements=64) for case in STATIC_CASES}
+
+
+# --- the sphere (v = 1) ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("c0", [0.0, 1.0, -1.0])
+def test_sphere_converges_at_eighth_order_with_node_spacing(c0):
+    """e -> (2 - c0)^2 / 4, measured order 8.0 (free tangent lengths: geometric Hermite
+    interpolation of the circle); sigma -> c0 (1 - c0/2), p = 0 by convention at v = 1."""
+    errs = []
+    for n in (4, 8):
+        r = equilibrium(1.0, c0, elements=n)
+        assert r.converged and r.pressure == 0.0
+        errs.append(abs(r.energy - (2.0 - c0) ** 2 / 4.0))
+    assert errs[-1] < 1e-9
+    assert np.log2(errs[0] / errs[1]) > 7.5
+    assert abs(r.tension - c0 * (1.0 - c0 / 2.0)) < 1e-9
+
+
+def test_sphere_converges_at_fourth_order_with_the_seed_functional():
+    """With A = int (a')^2 dS the speed is nearly constant inside elements: e error ~ h^4
+    (measured orders 3.8, 4.0)."""
+    errs = [equilibrium(1.0, 0.0, elements=n, parametrisation="seed").energy - 1.0
+            for n in (4, 8, 16)]
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(orders > 3.7) and errs[-1] > 0.0
+
+
+# --- identities and invariances ----------------------------------------------------------------
+
+def test_pressure_tension_identity_and_de_dv():
+    """At c0 = 0: p = 2 sigma / v; at fixed area: de/dv = p/6 (central difference in v)."""
+    v, dv, n = 0.8, 1e-3, 32
+    r = equilibrium(v, 0.0, "prolate", elements=n)
+    assert abs(r.pressure - 2.0 * r.tension / v) < 1e-7 * abs(r.pressure)
+    ep = equilibrium(v + dv, 0.0, "prolate", elements=n).energy
+    em = equilibrium(v - dv, 0.0, "prolate", elements=n).energy
+    assert abs((ep - em) / (2 * dv) - r.pressure / 6.0) < 1e-5 * abs(r.pressure)
+
+
+def test_result_does_not_depend_on_the_spacing_weight():
+    """The node-spacing functional only places nodes: e moves by < 1e-11 between weights
+    1 and 0.1 at 32 elements (measured 5e-12)."""
+    a = equilibrium(0.8, 0.0, "prolate", elements=32, penalty=1.0)
+    b = equilibrium(0.8, 0.0, "prolate", elements=32, penalty=0.1)
+    assert a.converged and b.converged
+    assert abs(a.energy - b.energy) < 1e-11
+
+
+def test_shape_is_translated_to_the_pole_midpoint_and_symmetric():
+    r = equilibrium(0.8, 0.0, "prolate", elements=32)
+    rr, z = r.sample(np.array([0.0, 0.5, 1.0]))
+    assert abs(z[0] + z[2]) < 1e-12 and rr[0] == 0.0 and rr[2] == 0.0
+    assert abs(r.metrics["asymmetry"]) < 1e-10
+
+
+# --- the canonical cases against the reference solver -------------------------------------------
+
+@pytest.mark.parametrize("case", [c for c in STATIC_CASES if c[0] != "stomatocyte"])
+def test_agrees_with_reference_at_64_elements(case, references, fem64):
+    """|e - e_ref| <= 1e-8 (measured 1.6e-10 .. 5.1e-10); sigma and p to 5e-8 (measured <= 1e-8)."""
+    r, ref = fem64[case], references[case]
+    assert r.converged and r.branch_detected == case[0]
+    assert abs(r.energy - ref["energy"]) < 1e-8
+    assert abs(r.tension - ref["tension"]) < 5e-8
+    assert abs(r.pressure - ref["pressure"]) < 5e-8
+    assert abs(r.area - 4 * np.pi) < 1e-10 and abs(r.volume - case[1] * 4 * np.pi / 3) < 1e-10
+
+
+def test_stomatocyte_against_reference_at_64_elements(references, fem64):
+    """The neck needs resolution: at 64 elements |e - e_ref| = 1.1e-7 (measured; 1.1e-8 at 96,
+    2.1e-9 at 128, see the slow study). This does NOT meet the 1e-8-at-64 target."""
+    case = ("stomatocyte", 0.55, 0.0)
+    r, ref = fem64[case], references[case]
+    assert r.converged and r.branch_detected == "stomatocyte"
+    assert abs(r.energy - ref["energy"]) < 2e-7
+    assert abs(r.tension - ref["tension"]) < 1e-5 and abs(r.pressure - ref["pressure"]) < 2e-5
+
+
+def test_prolate_converges_at_measured_order(references):
+    """e error at 8, 16, 32 elements: measured orders 5.4, 5.2 (cubic Hermite: h^4 expected
+    for a fixed parametrisation; the free tangent lengths do better)."""
+    ref = references[("prolate", 0.8, 0.0)]["energy"]
+    errs = np.array([equilibrium(0.8, 0.0, "prolate", elements=n).energy - ref
+                     for n in (8, 16, 32)])
+    assert np.all(errs > 0.0)  # conforming discretisation: discrete minimum lies above
+    assert np.all(np.log2(errs[:-1] / errs[1:]) > 4.8)
+
+
+@pytest.mark.parametrize("case", STATIC_CASES)
+def test_branch_is_the_branch_asked(case, fem64):
+    r = fem64[case]
+    m = shape_metrics(r.curve, r.x)
+    assert classify(m) == case[0]
+    if case[0] in ("prolate", "oblate"):
+        assert abs(m["asymmetry"]) < 1e-9
+    else:
+        assert not m["z_monotone"] and m["north_below_top"] > 0.5
+
+
+# --- interface ----------------------------------------------------------------------------------
+
+def test_result_interface_and_json():
+    t0 = time.perf_counter()
+    r = equilibrium(0.8)
+    d = r.to_dict()
+    for k in ("solver", "branch", "reduced_volume", "c0", "energy", "area", "volume", "tension",
+              "pressure", "elements", "degree", "seconds", "converged", "iterations",
+              "kkt_residual"):
+        assert k in d
+    assert d["solver"] == "fem" and d["degree"] == 3 and d["elements"] == 32
+    assert 0.0 < d["seconds"] <= time.perf_counter() - t0
+    json.dumps(d, default=float)
+    rr, z = r.sample(np.linspace(0.0, 1.0, 5))
+    assert rr.shape == (5,) and rr[0] == 0.0 and rr[-1] == 0.0
+
+
+@pytest.mark.parametrize("kwargs", [
+    dict(reduced_volume=0.0), dict(reduced_volume=1.2), dict(reduced_volume=0.8, degree=4),
+    dict(reduced_volume=0.8, elements=2), dict(reduced_volume=0.8, branch="torus"),
+    dict(reduced_volume=0.8, branch="pear", c0=0.0), dict(reduced_volume=1.0, branch="stomatocyte"),
+    dict(reduced_volume=0.8, parametrisation="none"), dict(reduced_volume=0.8, penalty=-1.0),
+])
+def test_impossible_input_raises_value_error(kwargs):
+    with pytest.raises(ValueError):
+        equilibrium(**kwargs)
+
+
+def test_cli_dispatches_to_fem(capsys):
+    from verification.cli import main
+
+    assert main(["equilibrium", "--solver", "fem", "-v", "0.8", "--elements", "16", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["solver"] == "fem" and d["converged"] and d["elements"] == 16
+    assert main(["equilibrium", "--solver", "fem", "-v", "0.8", "--degree", "5"]) == 2
