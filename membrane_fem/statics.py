@@ -41,6 +41,7 @@ MONITOR_SCALE = {"stomatocyte": 0.3}  # curvature weight of the node spacing (de
 SEED_FADE = (1e-2, 1e-3, 1e-4)  # seed weights alongside the spacing term on the way to it alone
 DEFAULT_GRADING = 0.0
 DEBUG = False
+PATH_TOL = 1e-6  # KKT residual at which the intermediate (path) solves stop
 STEP_TOL = 1e-11  # relative size of a Newton correction at rounding level
 SYMMETRY_TOL = 1e-6  # |centroid - pole midpoint| / z extent below this counts as up-down symmetric
 
@@ -525,26 +526,39 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
     curve = HermiteCurve(make_nodes(n, grading), intorder=intorder)
     V0 = v * 4.0 * np.pi / 3.0
 
+    ptol = max(tol, PATH_TOL)
     if v >= 1.0:
         cl = [cons.area(S0), cons.translation()]
         names = ("area", "translation")
-        sol = newton_kkt(curve, spheroid(curve, 1.0, "prolate"), c0, path, cl, tol=tol)
+        sol = newton_kkt(curve, spheroid(curve, 1.0, "prolate"), c0, path, cl, tol=ptol)
         its = sol.iterations
     else:
         cl = [cons.area(S0), cons.volume(V0), cons.translation()]
         names = ("area", "volume", "translation")
         if branch in ("prolate", "oblate"):
-            sol, its = _symmetric_branch(curve, v, c0, branch, path, cl, tol)
+            sol, its = _symmetric_branch(curve, v, c0, branch, path, cl, ptol)
         else:
-            sol, its = _asymmetric_branch(curve, v, c0, branch, path, cl, tol)
-    if sol.converged and final != path:
-        for pen in schedule:
-            sol = newton_kkt(curve, sol.x, c0, pen, cl, mult0=sol.multipliers, tol=tol)
-            its += sol.iterations
-            if DEBUG:
-                print(f"penalty {pen}: conv={sol.converged} its={sol.iterations}")
-            if not sol.converged:
-                break
+            sol, its = _asymmetric_branch(curve, v, c0, branch, path, cl, ptol)
+    if sol.converged:
+        # straight to the final parametrisation; if Newton does not make it, fade the seed term
+        start = sol
+        sol = newton_kkt(curve, start.x, c0, final, cl, mult0=start.multipliers, tol=tol,
+                         maxiter=15)
+        its += sol.iterations
+        if DEBUG:
+            print(f"final {final} directly: conv={sol.converged} its={sol.iterations}")
+        if not (sol.converged and (v >= 1.0 or _is_branch(curve, sol.x, branch))) \
+                and final != path:
+            sol = start
+            for k, pen in enumerate(schedule):
+                last = k == len(schedule) - 1
+                sol = newton_kkt(curve, sol.x, c0, pen, cl, mult0=sol.multipliers,
+                                 tol=tol if last else ptol)
+                its += sol.iterations
+                if DEBUG:
+                    print(f"penalty {pen}: conv={sol.converged} its={sol.iterations}")
+                if not sol.converged:
+                    break
     named = dict(zip(names, sol.multipliers))
     return _result(branch, v, c0, curve, sol, named, t0, final, grading, its)
 
