@@ -92,15 +92,20 @@ def corrector(disc, Xp, tau, c0, closure, n, tol=1e-11, maxiter=15):
 
 
 def follow(disc, start: Point, c0, closure, ds=0.02, sign=-1.0, max_steps=400,
-           stop=None, ds_min=1e-5, ds_max=0.05):
-    """Follow a branch from ``start`` with initial dv of sign ``sign``.
+           stop=None, ds_min=1e-5, ds_max=0.05, direction=None):
+    """Follow a branch from ``start`` with initial dv of sign ``sign``, or along ``direction``
+    (an x-space vector: branch switching at a bifurcation, e.g. the critical eigenvector).
 
     stop(point) -> str or None ends the run with that reason. Returns (points, reason).
     """
     n = start.x.size
     k = 3 if closure else 2
     pts = [start]
-    tau = tangent(disc, start, c0, closure, sign=sign)
+    if direction is None:
+        tau = tangent(disc, start, c0, closure, sign=sign)
+    else:
+        tau = np.zeros(n + k + 1)
+        tau[:n] = direction / np.linalg.norm(direction)
     reason = "max_steps"
     for _ in range(max_steps):
         p = pts[-1]
