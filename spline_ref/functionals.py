@@ -93,20 +93,37 @@ def energy_density(j, C0=0.0, kappa=1.0, **_):
     return f, df
 
 
-def parametrisation_density(j, **_):
+def parametrisation_density(j, m=None, dm=None, **_):
+    """f = 2 pi r a ((m a)')^2 with a monitor m(u) (m = 1: the seed's A = ∫ (a')^2 dS).
+
+    Its minimisers over reparametrisations have m a = const, i.e. the speed a is graded as 1/m;
+    ``m`` and ``dm`` = m' are given at the quadrature points and held fixed.
+    """
     r, r1, r2, z, z1, z2 = j
     a2 = r1 * r1 + z1 * z1
     a = np.sqrt(a2)
     s = r1 * r2 + z1 * z2  # a a'
     zero = np.zeros_like(r)
-    f = TWO_PI * r * s * s / a
+    if m is None:
+        g = s / a
+        g_r1 = r2 / a - s * r1 / (a2 * a)
+        g_z1 = z2 / a - s * z1 / (a2 * a)
+        g_r2, g_z2 = r1 / a, z1 / a
+    else:
+        g = dm * a + m * s / a
+        g_r1 = dm * r1 / a + m * (r2 / a - s * r1 / (a2 * a))
+        g_z1 = dm * z1 / a + m * (z2 / a - s * z1 / (a2 * a))
+        g_r2, g_z2 = m * r1 / a, m * z1 / a
+    ra = r * a
+    f = TWO_PI * ra * g * g
+    two_ra_g = 2.0 * ra * g
     df = TWO_PI * np.stack([
-        s * s / a,
-        r * (2.0 * s * r2 / a - s * s * r1 / (a2 * a)),
-        r * 2.0 * s * r1 / a,
+        a * g * g,
+        r * r1 / a * g * g + two_ra_g * g_r1,
+        two_ra_g * g_r2,
         zero,
-        r * (2.0 * s * z2 / a - s * s * z1 / (a2 * a)),
-        r * 2.0 * s * z1 / a,
+        r * z1 / a * g * g + two_ra_g * g_z1,
+        two_ra_g * g_z2,
     ])
     return f, df
 
@@ -213,5 +230,10 @@ def energy(C0: float = 0.0, kappa: float = 1.0) -> Functional:
     return Functional(energy_density, {"C0": float(C0), "kappa": float(kappa)}, "energy")
 
 
-def parametrisation() -> Functional:
-    return Functional(parametrisation_density, {}, "parametrisation")
+def parametrisation(monitor=None) -> Functional:
+    """A = ∫ ((m a)')^2 dS; ``monitor`` is None (m = 1) or a pair (m, m') of (elements, nquad)
+    arrays at the quadrature points."""
+    if monitor is None:
+        return Functional(parametrisation_density, {}, "parametrisation")
+    m, dm = monitor
+    return Functional(parametrisation_density, {"m": m, "dm": dm}, "parametrisation")

@@ -27,7 +27,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import optimize
+from threadpoolctl import threadpool_limits
 
 from . import functionals as F
 from .basis import SplineBasis
@@ -40,7 +40,7 @@ DEFAULT_ELEMENTS = 32
 DEFAULT_DEGREE = 4
 MIN_ELEMENTS = 4
 #: weight of the parametrisation penalty, in units of kappa / R0^2 (see module docstring)
-DEFAULT_PENALTY = 1e-4
+DEFAULT_PENALTY = 1e-2
 S0 = 4.0 * np.pi
 
 
@@ -53,16 +53,23 @@ class Constraint:
         self.target = float(target)
         self.linear = linear
 
-    def all(self, geom: Geometry):
-        n2 = 2 * geom.basis.n
-        val, grad, hess = -self.target, np.zeros(n2), np.zeros((n2, n2))
+    def parts(self, geom: Geometry, second: bool = True):
+        """(value, gradient (2n,), d2c/dj2 at the quadrature points (6, 6, e, q) or None)."""
+        val, grad, d2 = -self.target, 0.0, 0.0
         for coef, fun in self.terms:
-            v, g, h = fun.all(geom)
-            val, grad, hess = val + coef * v, grad + coef * g, hess + coef * h
+            f, df = fun.pointwise(geom)
+            val = val + coef * (f * geom.basis.w).sum()
+            grad = grad + coef * F.assemble_vector(geom, df)
+            if second:
+                d2 = d2 + coef * fun.second_jet_derivative(geom)
         if self.linear is not None:
             val += self.linear @ geom.P.ravel()
             grad = grad + self.linear
-        return val, grad, hess
+        return val, grad, (d2 if second else None)
+
+    def all(self, geom: Geometry):
+        val, grad, d2 = self.parts(geom)
+        return val, grad, F.assemble_matrix(geom, d2)
 
 
 def area_constraint(target=S0):
@@ -89,30 +96,34 @@ class KKTInfo:
     multipliers: np.ndarray
 
 
-def kkt_newton(basis, T, x, constraints, energy, penalty, lam=None, tol=1e-10, maxiter=60):
-    """Newton on the KKT system. Returns (x, KKTInfo). ``tol`` bounds the residual's max norm."""
-    A = F.parametrisation()
+def kkt_newton(basis, T, x, constraints, energy, penalty, lam=None, tol=1e-10, maxiter=60,
+               A=None):
+    """Newton on the KKT system of energy + penalty * A with the given constraints.
+    Returns (x, KKTInfo). ``tol`` bounds the residual's max norm."""
+    A = F.parametrisation() if A is None else A
     nc = len(constraints)
 
     def evaluate(x, lam, need_jac=True):
         geom = Geometry(basis, T @ x)
         if not _valid(geom):
             return None
-        _, gE, HE = energy.all(geom, hessian=need_jac)
-        _, gA, HA = A.all(geom, hessian=need_jac)
-        g = gE + penalty * gA
-        H = HE + penalty * HA if need_jac else None
+        _, dE = energy.pointwise(geom)
+        _, dA = A.pointwise(geom)
+        g = F.assemble_vector(geom, dE + penalty * dA)
         cv = np.empty(nc)
         G = np.empty((g.size, nc))
+        d2 = 0.0
         for i, c in enumerate(constraints):
-            cv[i], G[:, i], Hc = c.all(geom)
+            cv[i], G[:, i], d2c = c.parts(geom, second=need_jac)
             if need_jac:
-                H = H + lam[i] * Hc
+                d2 = d2 + lam[i] * d2c
         res = np.concatenate([T.T @ (g + G @ lam), cv])
         if not np.all(np.isfinite(res)):
             return None
         jac = None
         if need_jac:
+            d2 = d2 + energy.second_jet_derivative(geom) + penalty * A.second_jet_derivative(geom)
+            H = F.assemble_matrix(geom, d2)
             TG = T.T @ G
             jac = np.block([[T.T @ H @ T, TG], [TG.T, np.zeros((nc, nc))]])
         return res, jac, g, G
@@ -146,9 +157,11 @@ def kkt_newton(basis, T, x, constraints, energy, penalty, lam=None, tol=1e-10, m
                     break
             t *= 0.5
         if not accepted:
+            # no decrease possible: converged if the residual sits at its round-off floor
             r = float(np.abs(res).max())
-            ok = r < tol
-            return x, KKTInfo(ok, it, r, "converged" if ok else "line search failed", lam)
+            ok = r < 1e2 * tol
+            return x, KKTInfo(ok, it, r, "converged (round-off floor)" if ok else
+                              "line search failed", lam)
         x, lam, (res, jac, _, _), merit = xn, ln, evn, mn
         if np.abs(res).max() < tol:
             return x, KKTInfo(True, it, float(np.abs(res).max()), "converged", lam)
@@ -229,6 +242,7 @@ class Solver:
         self.tol = tol
         self.T = pole_map(basis.n)
         self.E = F.energy(C0=c0)
+        self.A = F.parametrisation()
         self.iterations = 0
 
     def x_of(self, P):
@@ -240,18 +254,28 @@ class Solver:
             cons.append(volume_constraint(v * S0 / 3.0))
         cons.extend(extra)
         x, info = kkt_newton(self.basis, self.T, x, cons, self.E, self.penalty, lam=lam,
-                             tol=self.tol)
+                             tol=self.tol, A=self.A)
         self.iterations += info.iterations
         return x, info
 
     def continuation(self, x, v_from, v_to, lam=None, dv=0.05, extra=()):
-        """Follow the branch from a solution at v_from to v_to; return (x, info)."""
+        """Follow the branch from a solution (x, lam) at v_from to v_to with a secant predictor;
+        the step shrinks on failure and grows on success. Returns (x, info)."""
         v, info = v_from, None
+        prev = None  # (x, lam, v) of the previous point on the branch, for the predictor
         step = np.sign(v_to - v_from) * dv
         while True:
             v_next = v_to if abs(v_to - v) <= abs(step) else v + step
-            xn, info_n = self.newton(x, v_next, lam=lam, extra=extra)
+            if prev is not None and prev[2] != v:
+                s = (v_next - v) / (v - prev[2])
+                xg, lg = x + s * (x - prev[0]), lam + s * (lam - prev[1])
+            else:
+                xg, lg = x, lam
+            xn, info_n = self.newton(xg, v_next, lam=lg, extra=extra)
+            if not info_n.converged and prev is not None:  # retry without the predictor
+                xn, info_n = self.newton(x, v_next, lam=lam, extra=extra)
             if info_n.converged:
+                prev = (x, lam, v)
                 x, v, info, lam = xn, v_next, info_n, info_n.multipliers
                 if v == v_to:
                     return x, info
@@ -260,27 +284,50 @@ class Solver:
                 step *= 0.5
                 if abs(step) < 1e-4:
                     return xn, info_n
-            if info is None and abs(step) < 1e-4:
-                return xn, info_n
 
     def spheroid(self, v, shape):
         P = spheroid_for_volume(self.basis, self.T, v, shape)
         return self.x_of(P)
 
+    #: below these v a spheroid is too far from the equilibrium for a direct Newton solve
+    DIRECT_LIMIT = {"prolate": 0.6, "oblate": 0.9}
+
     def symmetric(self, branch, v):
-        """Prolate or oblate: direct Newton from the spheroid of volume v, else continuation."""
-        x0 = self.spheroid(v, branch)
-        x, info = self.newton(x0, v)
-        if info.converged and classify(self.basis, self.T @ x, self.c0) == branch:
-            return x, info
-        v_start = min(max(v, 0.9), 0.999) if v < 1.0 else v
+        """Prolate or oblate: Newton from the spheroid of volume v, or continuation in v from
+        the spheroid at the lowest v where that is reliable."""
+        v_start = max(v, self.DIRECT_LIMIT[branch])
         x, info = self.newton(self.spheroid(v_start, branch), v_start)
-        if not info.converged:
+        if not info.converged or v_start == v:
             return x, info
         return self.continuation(x, v_start, v, lam=info.multipliers)
 
+    def reduced_hessian_eigenvalues(self, x, lam, v):
+        """Eigenvalues of the Hessian of the Lagrangian on the tangent space of the constraints
+        (the axisymmetric stability of the stationary shape; the smallest few belong to the
+        parametrisation and are ~penalty > 0)."""
+        cons = [area_constraint()] + ([volume_constraint(v * S0 / 3.0)] if v < 1.0 else [])
+        geom = Geometry(self.basis, self.T @ x)
+        d2 = self.E.second_jet_derivative(geom) + self.penalty * self.A.second_jet_derivative(geom)
+        G = []
+        for li, c in zip(lam, cons):
+            _, g, d2c = c.parts(geom)
+            d2 = d2 + li * d2c
+            G.append(g)
+        H = self.T.T @ F.assemble_matrix(geom, d2) @ self.T
+        TG = self.T.T @ np.array(G).T
+        q, _ = np.linalg.qr(TG, mode="complete")
+        Z = q[:, TG.shape[1]:]
+        return np.linalg.eigvalsh(Z.T @ H @ Z)
+
     def asymmetric(self, branch, v, start_branch, v_start, direction):
-        """Stomatocyte or pear: continuation of the asymmetry from a symmetric shape."""
+        """Stomatocyte or pear: from the symmetric shape, continue an extra constraint on the
+        up-down asymmetry alpha away from 0. Its multiplier changes sign where the constrained
+        path crosses a stationary point of the free problem; the first such point beyond the
+        symmetric shape is the saddle that separates the branches. Past it the constraint is
+        released and the energy minimised (augmented Lagrangian, which descends and so does not
+        return to the saddle), then Newton polishes the minimum."""
+        from .augmented_lagrangian import minimise
+
         x, info = self.symmetric(start_branch, v_start)
         if not info.converged:
             return x, info
@@ -289,26 +336,32 @@ class Solver:
         dalpha = 0.02 * direction
         alpha = 0.0
         prev_mult = None
-        for _ in range(200):
+        for _ in range(400):
             alpha += dalpha
             xn, info_n = self.newton(x, v_start, lam=lam, extra=[asymmetry_constraint(n, alpha)])
             if not info_n.converged:
+                alpha -= dalpha
                 dalpha *= 0.5
-                alpha -= 2 * dalpha
                 if abs(dalpha) < 1e-4:
                     return xn, info_n
                 continue
             x, lam = xn, info_n.multipliers
             mult = lam[-1]
-            if prev_mult is not None and np.sign(mult) != np.sign(prev_mult) or (
-                prev_mult is None and mult * direction > 0
-            ):
-                xr, info_r = self.newton(x, v_start, lam=lam[:-1])
+            if prev_mult is not None and np.sign(mult) != np.sign(prev_mult):
+                # past the saddle: descend freely, then polish
+                cons = [area_constraint(), volume_constraint(v_start * S0 / 3.0)]
+                xm, info_m = minimise(self, x, cons, lam=lam[:-1])
+                xr, info_r = self.newton(xm, v_start, lam=info_m.multipliers)
                 if info_r.converged and classify(self.basis, self.T @ xr, self.c0) == branch:
                     if v_start == v:
                         return xr, info_r
                     return self.continuation(xr, v_start, v, lam=info_r.multipliers, dv=0.02)
+                return xr, KKTInfo(False, info_r.iterations, info_r.residual,
+                                   f"descent past the saddle reached "
+                                   f"{classify(self.basis, self.T @ xr, self.c0)}, not {branch}",
+                                   info_r.multipliers)
             prev_mult = mult
+            dalpha = np.sign(dalpha) * min(abs(dalpha) * 1.25, 0.02)
         return x, KKTInfo(False, 0, np.inf, "asymmetric continuation did not find the branch", lam)
 
 
@@ -328,6 +381,13 @@ def _solve_branch(solver: Solver, branch, v):
 
 def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=None,
                 method="newton", penalty=DEFAULT_PENALTY, tol=1e-10, nquad=None):
+    # the dense systems are small (~100-300 unknowns): multithreaded BLAS only adds overhead
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _equilibrium(reduced_volume, c0, branch, elements, degree, method, penalty, tol,
+                            nquad)
+
+
+def _equilibrium(reduced_volume, c0, branch, elements, degree, method, penalty, tol, nquad):
     """Equilibrium shape on ``branch`` at reduced volume v and reduced spontaneous curvature c0.
 
     Returns an :class:`EquilibriumResult` (energy e = E / 8 pi kappa, multipliers, counters,

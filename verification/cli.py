@@ -146,7 +146,11 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        from threadpoolctl import threadpool_limits
+
+        # the solvers' dense systems are small: one BLAS thread is much faster on 2 cores
+        with threadpool_limits(limits=1, user_api="blas"):
+            return args.func(args)
     except UsageError as exc:
         print(f"vesicle: error: {exc}", file=sys.stderr)
         return 2
