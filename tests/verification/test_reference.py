@@ -105,6 +105,24 @@ def test_canonical_cases(branch, v, c0):
     assert np.allclose(rr, 0.0, atol=1e-13)
 
 
+PEAR = ("pear", 0.8, 3.0)
+
+
+def test_pear_case():
+    """The pear of (v, c0) = (0.8, 3): on the branch born where the prolate loses up-down
+    stability (subcritical there, so this pear is a saddle: one negative eigenvalue)."""
+    branch, v, c0 = PEAR
+    r = equilibrium(v, c0, branch)
+    assert r.converged, r.message
+    assert statics.is_branch("pear", statics.classify(r.modes, r.x))
+    finer = equilibrium(v, c0, branch, elements=r.elements + 32)
+    assert abs(finer.energy - r.energy) < 1e-11
+    assert r.unstable_modes == 1
+    vb, _ = statics.prolate_pear_bifurcation(c0)
+    assert vb < v
+    assert abs(_dedv(branch, v, c0) - r.pressure / 6.0) < 1e-9
+
+
 def _convergence(branch, v, c0, ns, n_ref):
     ref = equilibrium(v, c0, branch, elements=n_ref).energy
     return np.array([abs(equilibrium(v, c0, branch, elements=n).energy - ref) for n in ns])

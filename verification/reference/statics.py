@@ -11,8 +11,12 @@ Lagrangian restricted to the tangent space of the three constraints, in the coor
 Branches are followed from a seed by natural continuation in v (secant predictor), cached per
 (branch, c0), so repeated calls are cheap:
 * prolate / oblate: from the sphere (v = 1) along +/- sin(2 pi t);
-* stomatocyte / pear: from a cup-shaped (resp. pear-shaped) guess relaxed by constrained energy
-  minimisation at a seed volume, then continued in v (the stable part of the branch).
+* stomatocyte: from a cup-shaped guess relaxed by constrained energy minimisation at v = 0.55,
+  then continued in v (the stable part of the branch, up to its fold);
+* pear: by branch switching where the prolate loses stability to the first up-down asymmetric
+  mode, then pseudo-arclength continuation to the first point at the requested v. Where that
+  bifurcation is subcritical (found for c0 = 2.5 .. 5) this first pear is the unstable one
+  (one negative eigenvalue); the stable pears beyond the fold have narrow necks.
 """
 from __future__ import annotations
 
@@ -359,14 +363,8 @@ def _seed(branch, c0, v_target):
         starts = [(0.55, _stomatocyte_guess(modes, 0.55))]
         if abs(v_target - 0.55) > 1e-9:
             starts.append((v_target, _stomatocyte_guess(modes, v_target)))
-    else:   # pear: the prolate of (v_target, c0) pushed along the first odd mode
-        pro = _solve_coarse("prolate", v_target, c0)
-        xp = embed(pro[0], _coarse_modes("prolate"), modes)
-        starts = []
-        for amp in (0.15, -0.15, 0.3, -0.3):
-            x0 = xp.copy()
-            x0[0] += amp
-            starts.append((v_target, x0))
+    else:
+        return _pear_seed(c0, v_target, modes, disc)
     for v0, x0 in starts:
         try:
             xm = _minimise(disc, x0, v0, c0)
@@ -376,6 +374,59 @@ def _seed(branch, c0, v_target):
         if res.converged and is_branch(branch, classify(modes, res.x)):
             return v0, res.x, res.lam
     raise BranchError(f"found no {branch} shape near v={v_target:g} at c0={c0:g}")
+
+
+def prolate_pear_bifurcation(c0, v_hi=0.99, dv=0.01):
+    """v where the prolate branch loses stability to the first up-down asymmetric mode, and the
+    critical full-space Result there. Raises BranchError if not found above the branch's end."""
+    def lowest(v):
+        return _solve("prolate", v, c0, DEFAULT_MODES["prolate"]).stability_eigenvalues[0]
+
+    v, prev = v_hi, None
+    while v > 0.3:
+        try:
+            lv = lowest(v)
+        except ValueError:
+            break
+        if prev is not None and prev[1] > 0 > lv:
+            vb = optimize.brentq(lowest, v, prev[0], xtol=1e-12)
+            return vb, _solve("prolate", vb, c0, DEFAULT_MODES["prolate"])
+        prev = (v, lv)
+        v = round(v - dv, 12)
+    raise BranchError(f"the prolate branch at c0={c0:g} does not lose up-down stability "
+                      f"above v={v:.3g}: no pear branch found")
+
+
+def _pear_seed(c0, v_target, modes, disc):
+    """Pear of (v_target, c0) by branch switching: from the prolate's asymmetric bifurcation
+    follow the pear branch (pseudo-arclength) to the first point where it reaches v_target."""
+    from verification.reference.continuation import Point, follow
+
+    vb, rb = prolate_pear_bifurcation(c0)
+    x = embed(rb.x, rb.modes, modes)
+    lam = np.array([rb.tension, rb.pressure, 0.0])
+    ev, W = reduced_hessian(disc, x, lam, c0, count=1)
+    side = math.copysign(1.0, v_target - vb)
+
+    def stop(q):
+        if (q.v - v_target) * side >= 0:
+            return "reached"
+        g = classify(modes, q.x, n_sample=801)
+        if g["neck_radius"] is not None and g["neck_radius"] < 0.08:
+            return "neck"
+        return None
+
+    pts, reason = follow(disc, Point(vb, x, lam), c0, True, ds=0.01, direction=W[:, 0],
+                         stop=stop, ds_max=0.02, max_steps=300)
+    if reason != "reached" or len(pts) < 2:
+        raise BranchError(f"the pear branch from the prolate bifurcation at v={vb:.6g} "
+                          f"(c0={c0:g}) does not reach v={v_target:g}")
+    a, b = pts[-2], pts[-1]
+    s = (v_target - a.v) / (b.v - a.v)
+    res = newton(disc, a.x + s * (b.x - a.x), v_target, c0, lam0=a.lam + s * (b.lam - a.lam))
+    if not (res.converged and is_branch("pear", classify(modes, res.x))):
+        raise BranchError(f"no pear at v={v_target:g}, c0={c0:g}")
+    return v_target, res.x, res.lam
 
 
 def _path(branch, c0, v_target):
