@@ -1,1 +1,8 @@
-"""Companion solver on scikit-fem cubic Hermite (C1) elements (independent of spline_ref)."""
+"""Companion solver on scikit-fem cubic Hermite (C1) elements, written independently of spline_ref.
+
+Modules: ``element`` (Hermite element in reference coordinates), ``geometry`` (meridian DOFs,
+pole conditions, quantities at quadrature points), ``functionals`` (energy, area, volume,
+parametrisation functionals with exact gradients and Hessians as scikit-fem forms),
+``constraints``, ``statics`` (``equilibrium``: the common solver interface) and ``convergence``
+(the studies behind the slow tests).
+"""

@@ -40,7 +40,6 @@ NECK_MIN = 0.01  # a neck thinner than this (R0 units) counts as pinched: not a 
 MONITOR_SCALE = {"stomatocyte": 0.3}  # curvature weight of the node spacing (default 0)
 SEED_FADE = (1e-2, 1e-3, 1e-4)  # seed weights alongside the spacing term on the way to it alone
 DEFAULT_GRADING = 0.0
-DEBUG = False
 PATH_TOL = 1e-6  # KKT residual at which the intermediate (path) solves stop
 STEP_TOL = 1e-11  # relative size of a Newton correction at rounding level
 SYMMETRY_TOL = 1e-6  # |centroid - pole midpoint| / z extent below this counts as up-down symmetric
@@ -328,7 +327,6 @@ def _cup_pieces(ratio: float, phi: float):
 
 def _cup_sv(ratio: float, phi: float):
     lengths, at = _cup_pieces(ratio, phi)
-    L = lengths.sum()
     t, w = _GAUSS200
     # integrate piece by piece (the curvature jumps between pieces)
     S = V = 0.0
@@ -495,12 +493,15 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
                 intorder=DEFAULT_INTORDER, tol=1e-10) -> EquilibriumResult:
     """Equilibrium shape of reduced volume v and reduced spontaneous curvature c0 on a branch.
 
-    ``elements`` cubic Hermite elements (default 32) on a mesh of u in [0, 1] (``grading`` > 0
-    refines toward the poles, < 0 toward the equator); ``degree`` must be None or 3.
-    ``parametrisation`` "spacing" (default: node-spacing functional, weight ``penalty``, default
-    1) or "seed" (A = int (a')^2 dS, default weight 1e-2). The path to the shape (spheroid,
-    continuation, asymmetry push) always runs with the seed functional at weight PATH_PENALTY,
-    which is robust; the final Newton solve uses the requested parametrisation.
+    ``elements`` cubic Hermite elements (default 32, 64 for the stomatocyte) on a mesh of u in
+    [0, 1] (``grading`` > 0 refines toward the poles, < 0 toward the equator; measured not to
+    pay); ``degree`` must be None or 3. ``parametrisation`` "spacing" (default: node-spacing
+    functional, weight ``penalty``, default 1, arc length weighted by curvature with
+    ``monitor_scale``, default 0.3 for the stomatocyte and 0 otherwise) or "seed"
+    (A = int (a')^2 dS, default weight 1e-2). The path to the shape (spheroid or cup guess,
+    continuation in (v, c0)) runs with the seed functional, which is robust, to a KKT residual of
+    PATH_TOL; the final Newton solve (tolerance ``tol`` on |R|_inf) uses the requested
+    parametrisation, through a fading seed term if the direct switch fails.
     At v = 1 the sphere is the only admissible shape and the area and volume gradients are
     parallel: only the area is constrained, p = 0 is reported and sigma comes from the area alone
     (c0 (1 - c0/2) in the continuum). ``result.sample(u)`` evaluates at the Hermite parameter u.
@@ -545,8 +546,6 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
         sol = newton_kkt(curve, start.x, c0, final, cl, mult0=start.multipliers, tol=tol,
                          maxiter=15)
         its += sol.iterations
-        if DEBUG:
-            print(f"final {final} directly: conv={sol.converged} its={sol.iterations}")
         if not (sol.converged and (v >= 1.0 or _is_branch(curve, sol.x, branch))) \
                 and final != path:
             sol = start
@@ -555,15 +554,13 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
                 sol = newton_kkt(curve, sol.x, c0, pen, cl, mult0=sol.multipliers,
                                  tol=tol if last else ptol)
                 its += sol.iterations
-                if DEBUG:
-                    print(f"penalty {pen}: conv={sol.converged} its={sol.iterations}")
                 if not sol.converged:
                     break
     named = dict(zip(names, sol.multipliers))
     return _result(branch, v, c0, curve, sol, named, t0, final, grading, its)
 
 
-def continuation(curve, x, mult, start, end, penalty, tol, extra=(), max_halvings=8):
+def continuation(curve, x, mult, start, end, penalty, tol, max_halvings=12):
     """Follow (v, c0) linearly from ``start`` (where x, mult solve the KKT system) to ``end``.
 
     Adaptive steps: halve after a failed Newton solve, double after an easy one. Returns the
@@ -576,12 +573,9 @@ def continuation(curve, x, mult, start, end, penalty, tol, extra=(), max_halving
     while t < 1.0:
         tn = min(1.0, t + dt)
         vk, ck = v_a + tn * (v_b - v_a), c_a + tn * (c_b - c_a)
-        cl = [cons.area(S0), cons.volume(vk * 4.0 * np.pi / 3.0), cons.translation(), *extra]
+        cl = [cons.area(S0), cons.volume(vk * 4.0 * np.pi / 3.0), cons.translation()]
         sk = newton_kkt(curve, x, ck, penalty, cl, mult0=mult, tol=tol, maxiter=25)
         its += sk.iterations
-        if DEBUG:
-            print(f"continuation t={tn:.4f} v={vk:.5f} c0={ck:.4f} conv={sk.converged} "
-                  f"its={sk.iterations} res={sk.residual:.2e}")
         if sk.converged:
             t, x, mult, sol = tn, sk.x, sk.multipliers, sk
             if sk.iterations <= 5:
@@ -589,7 +583,7 @@ def continuation(curve, x, mult, start, end, penalty, tol, extra=(), max_halving
         else:
             dt *= 0.5
             halvings += 1
-            if halvings > max_halvings + 4 or dt < 1e-3:
+            if halvings > max_halvings or dt < 1e-3:
                 return sk, its
     return sol, its
 

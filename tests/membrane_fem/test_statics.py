@@ -75,6 +75,17 @@ def test_result_does_not_depend_on_the_spacing_weight():
     assert abs(a.energy - b.energy) < 1e-11
 
 
+def test_default_quadrature_is_exact_to_rounding_on_an_equilibrium_shape():
+    """Pole quadrature: re-evaluating the 64-element prolate with Gauss order 25 changes e by
+    < 1e-13 (measured 4e-15; order 7 gives 2.5e-13, order 5 4e-10)."""
+    from membrane_fem import functionals as fn
+    from membrane_fem.geometry import HermiteCurve
+
+    r = equilibrium(0.8, 0.0, "prolate", elements=64)
+    fine = HermiteCurve(r.curve.nodes, intorder=25)
+    assert abs(r.energy - fn.energy(fine, r.x) / (8 * np.pi)) < 1e-13
+
+
 def test_shape_is_translated_to_the_pole_midpoint_and_symmetric():
     r = equilibrium(0.8, 0.0, "prolate", elements=32)
     rr, z = r.sample(np.array([0.0, 0.5, 1.0]))
