@@ -93,32 +93,39 @@ def energy_density(j, C0=0.0, kappa=1.0, **_):
     return f, df
 
 
-def parametrisation_density(j, m=None, dm=None, **_):
-    """f = 2 pi r a ((m a)')^2 with a monitor m(u) (m = 1: the seed's A = ∫ (a')^2 dS).
+def parametrisation_density(j, ell=0.0, delta=1.0, **_):
+    """f = 2 pi r a ((m a)')^2 with the radial monitor m(r) = sqrt(1 + ell^2 / (r^2 + delta^2)).
 
-    Its minimisers over reparametrisations have m a = const, i.e. the speed a is graded as 1/m;
-    ``m`` and ``dm`` = m' are given at the quadrature points and held fixed.
+    ell = 0 gives m = 1 and the seed's A = ∫ (a')^2 dS. Minimisers over reparametrisations
+    have m a = const, so the speed a is graded as 1/m: with ell > 0 the nodes gather where the
+    radius is small (necks and poles), where k2 = z'/(r a) varies fastest.
     """
     r, r1, r2, z, z1, z2 = j
     a2 = r1 * r1 + z1 * z1
     a = np.sqrt(a2)
     s = r1 * r2 + z1 * z2  # a a'
     zero = np.zeros_like(r)
-    if m is None:
+    if ell == 0.0:
         g = s / a
+        g_r = zero
         g_r1 = r2 / a - s * r1 / (a2 * a)
         g_z1 = z2 / a - s * z1 / (a2 * a)
         g_r2, g_z2 = r1 / a, z1 / a
     else:
-        g = dm * a + m * s / a
-        g_r1 = dm * r1 / a + m * (r2 / a - s * r1 / (a2 * a))
-        g_z1 = dm * z1 / a + m * (z2 / a - s * z1 / (a2 * a))
+        q = r * r + delta * delta
+        m = np.sqrt(1.0 + ell * ell / q)
+        m_r = -ell * ell * r / (m * q * q)
+        m_rr = -ell * ell / (m * q * q) * (1.0 - r * m_r / m - 4.0 * r * r / q)
+        g = m_r * r1 * a + m * s / a
+        g_r = m_rr * r1 * a + m_r * s / a
+        g_r1 = m_r * (a + r1 * r1 / a) + m * (r2 / a - s * r1 / (a2 * a))
+        g_z1 = m_r * r1 * z1 / a + m * (z2 / a - s * z1 / (a2 * a))
         g_r2, g_z2 = m * r1 / a, m * z1 / a
     ra = r * a
     f = TWO_PI * ra * g * g
     two_ra_g = 2.0 * ra * g
     df = TWO_PI * np.stack([
-        a * g * g,
+        a * g * g + two_ra_g * g_r,
         r * r1 / a * g * g + two_ra_g * g_r1,
         two_ra_g * g_r2,
         zero,
@@ -230,10 +237,7 @@ def energy(C0: float = 0.0, kappa: float = 1.0) -> Functional:
     return Functional(energy_density, {"C0": float(C0), "kappa": float(kappa)}, "energy")
 
 
-def parametrisation(monitor=None) -> Functional:
-    """A = ∫ ((m a)')^2 dS; ``monitor`` is None (m = 1) or a pair (m, m') of (elements, nquad)
-    arrays at the quadrature points."""
-    if monitor is None:
-        return Functional(parametrisation_density, {}, "parametrisation")
-    m, dm = monitor
-    return Functional(parametrisation_density, {"m": m, "dm": dm}, "parametrisation")
+def parametrisation(ell: float = 0.0, delta: float = 1.0) -> Functional:
+    """A = ∫ ((m a)')^2 dS with the radial monitor m(r) of :func:`parametrisation_density`."""
+    return Functional(parametrisation_density, {"ell": float(ell), "delta": float(delta)},
+                      "parametrisation")

@@ -36,8 +36,8 @@ from .geometry import Geometry, sample as sample_curve
 from .shapes import classify, spheroid_for_volume, fit_curve
 
 BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
-DEFAULT_ELEMENTS = 32
-DEFAULT_DEGREE = 4
+DEFAULT_ELEMENTS = 48
+DEFAULT_DEGREE = 5
 MIN_ELEMENTS = 4
 #: weight of the parametrisation penalty, in units of kappa / R0^2 (see module docstring)
 DEFAULT_PENALTY = 1e-2
@@ -165,6 +165,9 @@ def kkt_newton(basis, T, x, constraints, energy, penalty, lam=None, tol=1e-10, m
         x, lam, (res, jac, _, _), merit = xn, ln, evn, mn
         if np.abs(res).max() < tol:
             return x, KKTInfo(True, it, float(np.abs(res).max()), "converged", lam)
+        if t == 1.0 and np.abs(step[: x.size]).max() < 1e-12 * max(1.0, np.abs(x).max()):
+            # a full Newton step of round-off size: the residual is at its floor (fine meshes)
+            return x, KKTInfo(True, it, float(np.abs(res).max()), "converged (step)", lam)
     r = float(np.abs(res).max())
     return x, KKTInfo(r < tol, it, r, "converged" if r < tol else "iteration limit", lam)
 
@@ -365,6 +368,23 @@ class Solver:
         return x, KKTInfo(False, 0, np.inf, "asymmetric continuation did not find the branch", lam)
 
 
+#: continuation of the radial grading (ell, delta) of the parametrisation, for shapes with a neck:
+#: measured on the stomatocyte at v = 0.55 (64 elements, degree 5) the e error falls from 2.5e-4
+#: (uniform speed) to 2e-9 at the last step
+NECK_GRADING = ((0.2, 0.1), (0.3, 0.05), (0.5, 0.05))
+
+
+def _graded(solver: Solver, x, info, v):
+    """Re-solve with the parametrisation graded toward small radius (necks), step by step."""
+    for ell, delta in NECK_GRADING:
+        solver.A = F.parametrisation(ell, delta)
+        xn, info_n = solver.newton(x, v, lam=info.multipliers)
+        if not info_n.converged:
+            break
+        x, info = xn, info_n
+    return x, info
+
+
 def _solve_branch(solver: Solver, branch, v):
     if v >= 1.0:
         x0 = solver.spheroid(1.0, "prolate")
@@ -374,9 +394,13 @@ def _solve_branch(solver: Solver, branch, v):
     if branch == "stomatocyte":
         v_start = min(v, 0.6)
         # the up-down asymmetric mode of the discocyte: poles move down relative to the rim
-        return solver.asymmetric("stomatocyte", v, "oblate", v_start, direction=-1.0)
-    # pear: the prolate made up-down asymmetric (the sign only picks one of two mirror images)
-    return solver.asymmetric("pear", v, "prolate", v, direction=1.0)
+        x, info = solver.asymmetric("stomatocyte", v, "oblate", v_start, direction=-1.0)
+    else:
+        # pear: the prolate made up-down asymmetric (the sign picks one of two mirror images)
+        x, info = solver.asymmetric("pear", v, "prolate", v, direction=1.0)
+    if not info.converged:
+        return x, info
+    return _graded(solver, x, info, v)
 
 
 def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=None,

@@ -14,21 +14,11 @@ FUNCTIONALS = {
     "energy": F.energy(C0=0.0),
     "energy_c0": F.energy(C0=1.3, kappa=0.7),
     "parametrisation": F.parametrisation(),
+    "graded_parametrisation": F.parametrisation(ell=0.3, delta=0.2),
 }
 
 
-def _monitor_functional():
-    # a monitor given at the quadrature points of the 6- and 7-element test bases
-    from spline_ref.basis import SplineBasis as _B
-    out = {}
-    for nel in (6, 7):
-        for p in (3, 4, 5):
-            u = _B(nel, p).u
-            out[(nel, p)] = F.parametrisation((1 + 0.5 * np.sin(3 * u), 1.5 * np.cos(3 * u)))
-    return out
 
-
-MONITORED = _monitor_functional()
 
 
 def wobbly_curve(basis, seed=0):
@@ -43,10 +33,10 @@ def wobbly_curve(basis, seed=0):
 
 
 @pytest.mark.parametrize("degree", [3, 4, 5])
-@pytest.mark.parametrize("name", list(FUNCTIONALS) + ["monitored"])
+@pytest.mark.parametrize("name", list(FUNCTIONALS))
 def test_gradient_against_complex_step(name, degree):
     basis = SplineBasis(7, degree)
-    fun = FUNCTIONALS[name] if name != "monitored" else MONITORED[(7, degree)]
+    fun = FUNCTIONALS[name]
     P = wobbly_curve(basis)
     g = fun.gradient(Geometry(basis, P))
     h = 1e-30
@@ -59,12 +49,12 @@ def test_gradient_against_complex_step(name, degree):
 
 
 @pytest.mark.parametrize("degree", [3, 4, 5])
-@pytest.mark.parametrize("name", list(FUNCTIONALS) + ["monitored"])
+@pytest.mark.parametrize("name", list(FUNCTIONALS))
 def test_hessian_against_complex_step_of_gradient(name, degree):
     """The Hessian (complex step inside the density) against a complex step of the whole
     assembled gradient, and against central differences of it."""
     basis = SplineBasis(6, degree)
-    fun = FUNCTIONALS[name] if name != "monitored" else MONITORED[(6, degree)]
+    fun = FUNCTIONALS[name]
     P = wobbly_curve(basis, seed=1)
     H = fun.hessian(Geometry(basis, P))
     np.testing.assert_allclose(H, H.T, atol=1e-12 * np.abs(H).max())
