@@ -197,6 +197,8 @@ class EquilibriumResult:
     method: str = "newton"
     message: str = ""
     detected_branch: str = ""
+    #: smallest eigenvalue of the reduced Hessian (> 0: stable against axisymmetric modes)
+    min_reduced_eigenvalue: float = float("nan")
     P: np.ndarray = field(default=None, repr=False)
     basis: SplineBasis = field(default=None, repr=False)
     solver: str = "spline"
@@ -208,7 +210,8 @@ class EquilibriumResult:
     def to_dict(self) -> dict:
         keys = ("solver", "branch", "reduced_volume", "c0", "energy", "area", "volume",
                 "tension", "pressure", "elements", "degree", "seconds", "converged",
-                "iterations", "kkt_residual", "method", "message", "detected_branch")
+                "iterations", "kkt_residual", "method", "message", "detected_branch",
+                "min_reduced_eigenvalue")
         d = {k: getattr(self, k) for k in keys}
         for k, v in d.items():
             if isinstance(v, (np.floating, np.integer, np.bool_)):
@@ -450,6 +453,9 @@ def _result(solver, branch, v, P, info, seconds, method):
     wanted = "sphere" if v >= 1.0 else branch
     converged = bool(info.converged and detected == wanted)
     msg = info.message
+    ev_min = float("nan")
+    if info.converged and lam.size:
+        ev_min = float(solver.reduced_hessian_eigenvalues(solver.x_of(P), lam, v)[0])
     if info.converged and detected != wanted:
         msg = f"converged to a {detected} shape, not the requested {wanted}"
     return EquilibriumResult(
@@ -457,5 +463,5 @@ def _result(solver, branch, v, P, info, seconds, method):
         area=float(geom.area), volume=float(geom.volume), tension=tension, pressure=pressure,
         elements=basis.elements, degree=basis.degree, seconds=seconds, converged=converged,
         iterations=solver.iterations, kkt_residual=float(info.residual), method=method,
-        message=msg, detected_branch=detected, P=P, basis=basis,
+        message=msg, detected_branch=detected, min_reduced_eigenvalue=ev_min, P=P, basis=basis,
     )

@@ -3,8 +3,7 @@ solver, identities of the multipliers, branch checks and bad input."""
 import numpy as np
 import pytest
 
-from spline_ref.statics import equilibrium, Solver
-from spline_ref.basis import SplineBasis
+from spline_ref.statics import equilibrium
 
 
 def orders(values, exact=None):
@@ -92,12 +91,26 @@ def test_stomatocyte_branch():
     assert sto.converged and sto.detected_branch == "stomatocyte"
     assert obl.converged and obl.detected_branch == "oblate"
     assert sto.energy < obl.energy
-    solver = Solver(SplineBasis(32, 5), 0.0)
-    x = solver.x_of(sto.P)
-    ev = solver.reduced_hessian_eigenvalues(x, np.array([sto.tension, -sto.pressure]), 0.55)
-    assert ev.min() > 0
+    assert sto.min_reduced_eigenvalue > 0  # stable
     ref = reference(0.55, 0.0, "stomatocyte").to_dict()["energy"]
-    assert 0 < sto.energy - ref < 1e-2
+    assert 0 < sto.energy - ref < 1e-5  # measured 5.5e-6 at 32 elements
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("degree,min_order", [(4, 7.0), (5, 10.0)])
+def test_stomatocyte_converges_and_agrees_at_64(degree, min_order):
+    """Graded parametrisation: measured orders 9.5, 7.6 (degree 4) and 11.3, 11.7 (degree 5)
+    on 32, 48, 64 elements; at 64 elements |de| = 6e-8 (degree 4) and 2e-9 (degree 5)."""
+    from verification.reference import equilibrium as reference
+
+    ref = reference(0.55, 0.0, "stomatocyte").to_dict()["energy"]
+    ns = (32, 48, 64)
+    err = np.array([equilibrium(0.55, 0.0, "stomatocyte", elements=n, degree=degree).energy - ref
+                    for n in ns])
+    p = np.log(np.abs(err[:-1] / err[1:])) / np.log(np.array(ns[1:]) / np.array(ns[:-1]))
+    assert np.all(p > min_order), (p, err)
+    if degree == 5:
+        assert abs(err[-1]) < 1e-8
 
 
 def test_sampling_and_pole_regularity():
