@@ -41,7 +41,7 @@ def test_reproduces_cubics_exactly_on_fine_and_offset_meshes(offset, n):
     X = basis.mapping.F(basis.X)[0] - offset  # quadrature points (nelems, nqp)
     # X itself carries the rounding of x + offset: ulp(offset) times |p'| <= 8
     tol = 1e-13 + 8.0 * np.spacing(offset) * 8.0
-    assert np.max(np.abs(f.value - p(X))) < tol
+    assert np.max(np.abs(np.asarray(f) - p(X))) < tol
     assert np.max(np.abs(f.grad[0] - p.deriv()(X))) < 1e-11
     assert np.max(np.abs(f.hess[0, 0] - p.deriv(2)(X))) < 1e-8  # second derivative ~ 1/h^2 rounding
 
