@@ -280,7 +280,9 @@ def _clean(rows):
 
 def main(out="phase-diagram", as_json=False) -> int:
     os.makedirs(out, exist_ok=True)
-    branches, summary = compute()
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1, user_api="blas"):
+        branches, summary = compute()
     figure(branches, summary, os.path.join(out, "phase_diagram.png"))
     data = dict(summary=summary, branches={k: _clean(v) for k, v in branches.items()})
     with open(os.path.join(out, "phase_diagram.json"), "w") as fh:

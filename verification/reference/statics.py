@@ -27,6 +27,7 @@ from functools import lru_cache
 
 import numpy as np
 from scipy import linalg, optimize
+from threadpoolctl import threadpool_limits
 
 from verification.reference.geometry import angle_at, discretisation, meridian
 from verification.reference.functionals import evaluate
@@ -577,6 +578,7 @@ def _finish(branch, v, c0, n, x, lam, it, res, modes, t0, message=""):
         evs = tuple(float(e) for e in ev[:6])
     else:
         evs, unstable = (), 0
+    xf.setflags(write=False)              # results are cached and shared: keep them immutable
     converged = bool(res < 1e3 * TOL) and (v == 1.0 or is_branch(branch, geo))
     if not converged and not message:
         message = "shape is not on the requested branch" if res < 1e3 * TOL else "no convergence"
@@ -632,4 +634,6 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
     (branch, v, c0, N); ``seconds`` is the wall time of the solve that produced the result.
     """
     v, c0, n = _check_input(reduced_volume, c0, branch, elements)
-    return _solve(branch, v, c0, n)
+    # the dense systems are small (<= ~500 unknowns): threaded BLAS only adds overhead
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _solve(branch, v, c0, n)
