@@ -165,7 +165,8 @@ def kkt_newton(basis, T, x, constraints, energy, penalty, lam=None, tol=1e-10, m
         x, lam, (res, jac, _, _), merit = xn, ln, evn, mn
         if np.abs(res).max() < tol:
             return x, KKTInfo(True, it, float(np.abs(res).max()), "converged", lam)
-        if t == 1.0 and np.abs(step[: x.size]).max() < 1e-12 * max(1.0, np.abs(x).max()):
+        if (t == 1.0 and np.abs(step[: x.size]).max() < 1e-12 * max(1.0, np.abs(x).max())
+                and np.abs(res).max() < 1e3 * tol):
             # a full Newton step of round-off size: the residual is at its floor (fine meshes)
             return x, KKTInfo(True, it, float(np.abs(res).max()), "converged (step)", lam)
     r = float(np.abs(res).max())

@@ -45,6 +45,11 @@ def _json_default(obj):
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def _finite_or_null(d: dict) -> dict:
+    """Strict JSON has no NaN or infinity: such values (e.g. an undetermined multiplier) -> null."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
 def _load_solver(name: str):
     if name not in SOLVERS:
         raise UsageError(f"unknown solver {name!r}; choose one of {', '.join(SOLVERS)}")
@@ -89,7 +94,7 @@ def cmd_equilibrium(args) -> int:
         raise UsageError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
     d = result.to_dict()
     if args.json:
-        print(json.dumps(d, default=_json_default))
+        print(json.dumps(_finite_or_null(d), default=_json_default, allow_nan=False))
     else:
         print(_format_table(d))
         if not d.get("converged", False):
