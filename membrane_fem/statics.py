@@ -40,6 +40,7 @@ NECK_MIN = 0.01  # a neck thinner than this (R0 units) counts as pinched: not a 
 MONITOR_SCALE = {"stomatocyte": 0.3}  # curvature weight of the node spacing (default 0)
 SEED_FADE = (1e-2, 1e-3, 1e-4)  # seed weights alongside the spacing term on the way to it alone
 DEFAULT_GRADING = 0.0
+DIRECT_MAXITER = 8  # Newton iterations allowed for the direct switch to the final parametrisation
 PATH_TOL = 1e-6  # KKT residual at which the intermediate (path) solves stop
 STEP_TOL = 1e-11  # relative size of a Newton correction at rounding level
 SYMMETRY_TOL = 1e-6  # |centroid - pole midpoint| / z extent below this counts as up-down symmetric
@@ -544,7 +545,7 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
         # straight to the final parametrisation; if Newton does not make it, fade the seed term
         start = sol
         sol = newton_kkt(curve, start.x, c0, final, cl, mult0=start.multipliers, tol=tol,
-                         maxiter=15)
+                         maxiter=DIRECT_MAXITER)
         its += sol.iterations
         if not (sol.converged and (v >= 1.0 or _is_branch(curve, sol.x, branch))) \
                 and final != path:
