@@ -123,6 +123,21 @@ def test_pear_case():
     assert abs(_dedv(branch, v, c0) - r.pressure / 6.0) < 1e-9
 
 
+@pytest.mark.parametrize("branch,vs", [
+    ("prolate", (0.55, 0.7, 0.95)), ("oblate", (0.55, 0.7, 0.95)),
+    ("stomatocyte", (0.6, 0.66)),
+])
+def test_first_solve_time_at_c0_zero(branch, vs):
+    """Any solve at c0 = 0, v >= 0.55 takes < 10 s from empty caches (measured: < 1 s)."""
+    for v in vs:
+        statics._solve.cache_clear()
+        statics._PATHS.clear()
+        t0 = time.perf_counter()
+        r = equilibrium(v, 0.0, branch)
+        assert time.perf_counter() - t0 < 10.0
+        assert r.converged
+
+
 def _convergence(branch, v, c0, ns, n_ref):
     ref = equilibrium(v, c0, branch, elements=n_ref).energy
     return np.array([abs(equilibrium(v, c0, branch, elements=n).energy - ref) for n in ns])
@@ -164,13 +179,21 @@ def test_identities(branch, v, c0):
 
 
 def test_stability_eigenvalues_converge():
-    """Inertia of the reduced Hessian is resolution independent. Its eigenvalues are in the
-    Euclidean metric of (a, L), whose eigenvectors are not pole-regular: they converge only
-    algebraically (measured: ~1e-5 relative between 48 and 64 modes), so compare loosely."""
+    """Reduced-Hessian eigenvalues (normal-displacement metric) converge with the modes like e;
+    the Euclidean coefficient metric gives the same inertia."""
     a = equilibrium(0.8, 0.0, "prolate")
     b = equilibrium(0.8, 0.0, "prolate", elements=a.elements + 16)
-    assert np.allclose(a.stability_eigenvalues[:3], b.stability_eigenvalues[:3], rtol=1e-4)
+    assert np.allclose(a.stability_eigenvalues, b.stability_eigenvalues, rtol=1e-9)
     assert a.unstable_modes == b.unstable_modes == 0
+    s = equilibrium(0.55, 0.0, "stomatocyte")
+    t = equilibrium(0.55, 0.0, "stomatocyte", elements=s.elements + 32)
+    assert np.allclose(s.stability_eigenvalues[:3], t.stability_eigenvalues[:3], rtol=1e-7)
+    p = equilibrium(0.8, 3.0, "pear")
+    disc = discretisation(p.modes, p.quadrature_nodes)
+    lam = np.array([p.tension, p.pressure, p.closure_multiplier])
+    e1 = statics.reduced_hessian(disc, p.x, lam, 3.0, count=4)[0]
+    e2 = statics.reduced_hessian(disc, p.x, lam, 3.0, count=4, metric="coefficients")[0]
+    assert np.array_equal(e1 < 0, e2 < 0) and (e1 < 0).sum() == 1
 
 
 @pytest.mark.parametrize("kwargs", [

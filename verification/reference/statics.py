@@ -5,8 +5,8 @@ C = r(1)/L the closure) in the spectral unknowns x = (a, L) of ``geometry``. Up-
 branches (prolate, oblate) are solved in the symmetric subspace (even modes; closure then holds
 identically and is dropped); asymmetric ones (stomatocyte, pear) in the full space. The
 axisymmetric stability is always judged in the full space: eigenvalues of the Hessian of the
-Lagrangian restricted to the tangent space of the three constraints, in the coordinates (a, L)
-(the a_k are orthogonal modes of psi: sum a_k^2 / 2 = int (delta psi)^2 dt).
+Lagrangian restricted to the tangent space of the three constraints, relative to the metric
+int (delta n)^2 dS of the normal displacement (``reduced_hessian``).
 
 Branches are followed from a seed by natural continuation in v (secant predictor), cached per
 (branch, c0), so repeated calls are cheap:
@@ -219,9 +219,38 @@ def is_branch(branch, geo, symmetric_tol=1e-8):
     return False
 
 
-def reduced_hessian(disc, x, lam, c0, count=None):
+def normal_metric(disc, x):
+    """Gram matrix (n, n) of int (delta n)^2 dS: the squared normal displacement of a change
+    delta x of the shape, minimised over rigid translations along z (which the coordinates fix
+    by z(0) = 0 and which are no change of shape)."""
+    a, L = x[:-1], x[-1]
+    psi = np.pi * disc.t + disc.B @ a
+    s, c = np.sin(psi), np.cos(psi)
+    rho, zeta = disc.Q @ c, disc.Q @ s
+    m = disc.m
+    Jr = np.zeros((disc.nq, m + 1))
+    Jz = np.zeros_like(Jr)
+    Jr[:, :m] = L * (disc.Q @ (-s[:, None] * disc.B))      # delta r = L delta rho + rho delta L
+    Jr[:, m] = rho
+    Jz[:, :m] = L * (disc.Q @ (c[:, None] * disc.B))
+    Jz[:, m] = zeta
+    Jn = -s[:, None] * Jr + c[:, None] * Jz                 # normal n = (-sin psi, cos psi)
+    w = disc.w * 2.0 * np.pi * L * L * rho                  # dS = 2 pi r L dt
+    M = Jn.T @ (w[:, None] * Jn)
+    b = Jn.T @ (w * c)                                      # translation: delta n = cos psi
+    return M - np.outer(b, b) / np.sum(w * c * c)
+
+
+def reduced_hessian(disc, x, lam, c0, count=None, metric="normal"):
     """Eigenvalues (ascending) and eigenvectors (in x) of the Hessian of the Lagrangian on the
-    tangent space of (S, V, C), full mode set required; only the lowest ``count`` if given."""
+    tangent space of (S, V, C); full mode set required; only the lowest ``count`` if given.
+
+    metric "normal": generalised eigenproblem with the normal-displacement metric
+    ``normal_metric`` (eigenvalues in kappa / R0^4, i.e. second variation per int (delta n)^2
+    dS; they converge spectrally with the modes). metric "coefficients": Euclidean in (a, L)
+    (its eigenvectors are not pole-regular and the values converge only algebraically). The
+    inertia (number of negative eigenvalues) is the same for both.
+    """
     f, g, H = evaluate(disc, x, c0, weights=_weights(lam, True))
     G = np.stack([g[1], g[2], g[3]])
     # orthonormal basis of the null space of G
@@ -230,7 +259,8 @@ def reduced_hessian(disc, x, lam, c0, count=None):
     Z = Vt[rank:].T
     Hr = Z.T @ H @ Z
     sub = None if count is None else (0, min(count, Hr.shape[0]) - 1)
-    ev, W = linalg.eigh(Hr, subset_by_index=sub)
+    Mr = None if metric == "coefficients" else Z.T @ normal_metric(disc, x) @ Z
+    ev, W = linalg.eigh(Hr, Mr, subset_by_index=sub)
     return ev, Z @ W
 
 
