@@ -158,6 +158,16 @@ def stomatocyte_fold(rows, n=None):
                 tension=float(q.lam[0]), modes=n)
 
 
+def _result_row(r):
+    """A traced-row dict from an equilibrium Result."""
+    g = classify(r.modes, r.x, n_sample=1201)
+    return dict(v=r.reduced_volume, energy=r.energy, tension=r.tension, pressure=r.pressure,
+                z_extent=r.z_extent, max_r=r.max_r, neck_radius=r.neck_radius,
+                lowest_eigenvalue=r.stability_eigenvalues[0],
+                stable=bool(r.stability_eigenvalues[0] > 0), a1=float(r.x[0]), length=r.length,
+                z_north=g["z_north"], x=r.x, modes=r.modes)
+
+
 def sign_changes(rows):
     """Consecutive (v_a, v_b) where the lowest eigenvalue changes sign along traced rows."""
     out = []
@@ -219,8 +229,9 @@ def figure(branches, summary, path):
             rr, zz = meridian(disc, r["x"][:-1], r["x"][-1], np.linspace(0, 1, 300))
             zz = zz - 0.5 * (zz.max() + zz.min())
             size = 0.045
-            ins = ax.inset_axes([r["v"] - size / 2, r["energy"] + 0.02, size, 0.12],
-                                transform=ax.transData)
+            above = name == "oblate" or not r["stable"]
+            ins = ax.inset_axes([r["v"] - size / 2, r["energy"] + (0.02 if above else -0.15),
+                                 size, 0.12], transform=ax.transData)
             ins.plot(rr, zz, color=colours[name], lw=1)
             ins.plot(-rr, zz, color=colours[name], lw=1)
             ins.set_aspect("equal", adjustable="datalim")
@@ -245,6 +256,9 @@ def compute(v_stop=0.45):
     branches, ends = {}, {}
     for name in ("prolate", "oblate", "stomatocyte"):
         branches[name], ends[name] = trace(name, v_stop=v_stop)
+    # beyond the poles' contact the continued oblate self-intersects: keep it apart
+    branches["oblate_raw"] = branches["oblate"]
+    branches["oblate"] = [r for r in branches["oblate"] if r["z_north"] > 0]
     summary = dict(c0=0.0, crossings={}, fold=None, stability_changes={}, ends=ends,
                    literature=dict(source="Seifert, Berndl & Lipowsky, Phys. Rev. A 44, 1182 (1991)",
                                    **SBL91))
@@ -255,7 +269,14 @@ def compute(v_stop=0.45):
         summary["crossings"][key] = dict(v=v, energy=_e(b1, v), energy_other=_e(b2, v),
                                          sbl91=SBL91[key], difference=v - SBL91[key])
     summary["fold"] = stomatocyte_fold(branches["stomatocyte"])
-    summary["oblate_poles_touch"] = touch = oblate_poles_touch(branches["oblate"])
+    summary["oblate_poles_touch"] = touch = oblate_poles_touch(branches["oblate_raw"])
+    del branches["oblate_raw"]
+    if touch is not None:
+        # close the oblate branch down to the poles' contact with default-resolution solves
+        orows = branches["oblate"]
+        v_last = min(r["v"] for r in orows)
+        for v in np.linspace(v_last, touch + 1e-6, 6)[1:]:
+            orows.append(_result_row(equilibrium(v, 0.0, "oblate")))
     for name, rows in branches.items():
         changes = []
         for lo, hi, loses in sign_changes(rows):
