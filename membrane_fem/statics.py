@@ -440,10 +440,16 @@ class EquilibriumResult:
         d = {"solver": self.solver}
         d.update({k: getattr(self, k) for k in keys})
         d["reduced_volume_computed"] = _reduced_volume(self.area, self.volume)
-        return d
+        # plain Python scalars: json.dumps works without a default hook
+        return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in d.items()}
 
     def sample(self, u):
-        """(r, z) at parameters u in [0, 1] (the Hermite parameter, not arc length)."""
+        """(r, z) at parameters u in [0, 1], arrays of u's shape.
+
+        u is the Hermite parameter, not arc length; with the default node-spacing functional
+        the nodes are equidistributed in (curvature-weighted) arc length, so u is close to
+        normalised arc length only when monitor_scale = 0.
+        """
         return self.curve.sample(self.x, u)
 
 

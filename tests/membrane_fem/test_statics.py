@@ -149,7 +149,7 @@ def test_result_interface_and_json():
         assert k in d
     assert d["solver"] == "fem" and d["degree"] == 3 and d["elements"] == 32
     assert 0.0 < d["seconds"] <= time.perf_counter() - t0
-    json.dumps(d, default=float)
+    json.dumps(d)  # plain Python scalars
     rr, z = r.sample(np.linspace(0.0, 1.0, 5))
     assert rr.shape == (5,) and rr[0] == 0.0 and rr[-1] == 0.0
 
