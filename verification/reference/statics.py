@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -38,6 +38,11 @@ FOUR_PI = 4.0 * math.pi
 #: default number of sine modes (truncation k <= N) per branch
 DEFAULT_MODES = {"prolate": 48, "oblate": 48, "stomatocyte": 224, "pear": 96}
 MIN_MODES = 8
+#: default solves add modes (x1.5) up to this many while the shape is under-resolved
+MAX_MODES = 384
+#: resolved when the largest |a_k| over the top 10% of modes is below this (measured: the error
+#: of e then scales like ~1e2..1e3 * tail^2, i.e. < 1e-9; the canonical cases have tails < 1e-8)
+RESOLVED_TAIL = 1e-6
 #: modes of the coarse continuation
 COARSE_MODES = 32
 TOL = 1e-12
@@ -547,6 +552,8 @@ class Result:
     neck_radius: float | None
     stability_eigenvalues: tuple
     unstable_modes: int
+    tail: float = 0.0
+    resolved: bool = True
     message: str = ""
 
     @property
@@ -568,7 +575,8 @@ class Result:
             quadrature_nodes=self.quadrature_nodes, z_extent=self.z_extent, max_r=self.max_r,
             neck_radius=self.neck_radius,
             stability_eigenvalues=list(self.stability_eigenvalues),
-            unstable_modes=self.unstable_modes, message=self.message,
+            unstable_modes=self.unstable_modes, tail_coefficient=self.tail,
+            resolved=self.resolved, message=self.message,
         )
 
 
@@ -609,6 +617,8 @@ def _finish(branch, v, c0, n, x, lam, it, res, modes, t0, message=""):
     else:
         evs, unstable = (), 0
     xf.setflags(write=False)              # results are cached and shared: keep them immutable
+    top = np.asarray(full) > 0.9 * n
+    tail = float(np.max(np.abs(xf[:-1][top]))) if top.any() else 0.0
     converged = bool(res < 1e3 * TOL) and (v == 1.0 or is_branch(branch, geo))
     if not converged and not message:
         message = "shape is not on the requested branch" if res < 1e3 * TOL else "no convergence"
@@ -619,7 +629,7 @@ def _finish(branch, v, c0, n, x, lam, it, res, modes, t0, message=""):
         seconds=time.perf_counter() - t0, modes=full, x=xf, closure_multiplier=float(lam[2]),
         quadrature_nodes=quadrature_size(n), z_extent=geo["z_extent"], max_r=geo["max_r"],
         neck_radius=geo["neck_radius"], stability_eigenvalues=evs, unstable_modes=unstable,
-        message=message)
+        tail=tail, resolved=tail < RESOLVED_TAIL, message=message)
 
 
 @lru_cache(maxsize=512)
@@ -662,8 +672,21 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
     parallel and p is not determined. Raises ValueError for impossible input or for a branch
     that cannot be continued to v (it ends or folds before). Results are cached on
     (branch, v, c0, N); ``seconds`` is the wall time of the solve that produced the result.
+
+    ``resolved`` says whether the truncation is adequate (largest |a_k| over the top 10% of
+    modes < RESOLVED_TAIL). With the default resolution the modes are raised (x1.5, up to
+    MAX_MODES) until resolved, and an unresolved result is reported with converged=False; with
+    explicit ``elements`` converged only means the discrete KKT system was solved.
     """
     v, c0, n = _check_input(reduced_volume, c0, branch, elements)
     # the dense systems are small (<= ~500 unknowns): threaded BLAS only adds overhead
     with threadpool_limits(limits=1, user_api="blas"):
-        return _solve(branch, v, c0, n)
+        r = _solve(branch, v, c0, n)
+        if elements is not None:
+            return r
+        while r.converged and not r.resolved and r.elements < MAX_MODES:
+            r = _solve(branch, v, c0, min(MAX_MODES, 2 * ((3 * r.elements) // 4)))
+    if r.converged and not r.resolved:
+        r = replace(r, converged=False,
+                    message=f"under-resolved with {r.elements} modes (tail {r.tail:.1e})")
+    return r
