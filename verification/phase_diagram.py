@@ -168,6 +168,14 @@ def _result_row(r):
                 z_north=g["z_north"], x=r.x, modes=r.modes)
 
 
+def junction(rows):
+    """v where the traced asymmetric branch meets the oblate (a_1 -> 0): near a pitchfork
+    v - v_b ~ a_1^2, so v is extrapolated linearly in a_1^2 from the two points nearest it."""
+    a = sorted(rows, key=lambda r: abs(r["a1"]))[:2]
+    (v1, q1), (v2, q2) = [(r["v"], r["a1"] ** 2) for r in a]
+    return float(v1 - q1 * (v2 - v1) / (q2 - q1))
+
+
 def sign_changes(rows):
     """Consecutive (v_a, v_b) where the lowest eigenvalue changes sign along traced rows."""
     out = []
@@ -269,6 +277,7 @@ def compute(v_stop=0.45):
         summary["crossings"][key] = dict(v=v, energy=_e(b1, v), energy_other=_e(b2, v),
                                          sbl91=SBL91[key], difference=v - SBL91[key])
     summary["fold"] = stomatocyte_fold(branches["stomatocyte"])
+    summary["stomatocyte_joins_oblate"] = junction(branches["stomatocyte"])
     summary["oblate_poles_touch"] = touch = oblate_poles_touch(branches["oblate_raw"])
     del branches["oblate_raw"]
     if touch is not None:
@@ -320,6 +329,7 @@ def main(out="phase-diagram", as_json=False) -> int:
         print(f"prolate/oblate crossing     v = {c['prolate/oblate']['v']:.9f} (SBL91 0.652)")
         print(f"oblate/stomatocyte crossing v = {c['oblate/stomatocyte']['v']:.9f} (SBL91 0.592)")
         print(f"stomatocyte fold            v = {summary['fold']['v']:.9f}")
+        print(f"stomatocyte joins oblate    v = {summary['stomatocyte_joins_oblate']:.6f}")
         for name, ch in summary["stability_changes"].items():
             for x in ch:
                 print(f"{name:12s} stability change at v = {x.get('v', x.get('v_bracket'))}")

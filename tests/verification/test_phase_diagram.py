@@ -45,6 +45,8 @@ def test_phase_diagram_main(tmp_path):
     vs = change["v"]
     assert pd.lowest_eigenvalue("oblate", vs + 1e-4) > 0 > pd.lowest_eigenvalue("oblate", vs - 1e-4)
     assert s["oblate_poles_touch"] < vs
+    # the asymmetric (stomatocyte) branch leaves the oblate where the oblate loses stability
+    assert abs(s["stomatocyte_joins_oblate"] - vs) < 1e-4
     # crossings ordered as on the traced branches
     c = s["crossings"]
     assert s["oblate_poles_touch"] < c["oblate/stomatocyte"]["v"] < c["prolate/oblate"]["v"] < fold

@@ -196,6 +196,16 @@ def test_stability_eigenvalues_converge():
     assert np.array_equal(e1 < 0, e2 < 0) and (e1 < 0).sum() == 1
 
 
+def test_resolution_flag():
+    """Explicit too-few modes: solved but flagged unresolved; default: modes raised until
+    resolved (the stomatocyte's neck narrows as v decreases)."""
+    r = equilibrium(0.55, 0.0, "stomatocyte", elements=64)
+    assert r.converged and not r.resolved
+    d = equilibrium(0.4, 0.0, "stomatocyte")
+    assert d.converged and d.resolved and d.elements > statics.DEFAULT_MODES["stomatocyte"]
+    assert abs(d.energy - equilibrium(0.4, 0.0, "stomatocyte", elements=d.elements + 48).energy) < 1e-10
+
+
 @pytest.mark.parametrize("kwargs", [
     dict(reduced_volume=0.0), dict(reduced_volume=1.2), dict(reduced_volume=0.8, branch="torus"),
     dict(reduced_volume=0.8, elements=3), dict(reduced_volume=0.8, branch="pear", c0=0.0),
