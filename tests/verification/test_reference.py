@@ -81,6 +81,16 @@ def test_sphere_exact(c0):
     assert np.allclose(rr**2 + (zz - 1.0) ** 2, 1.0, atol=1e-13)
 
 
+@pytest.mark.parametrize("branch", ["prolate", "oblate"])
+@pytest.mark.parametrize("v", [0.9999, 1 - 1e-7])
+def test_near_sphere(branch, v):
+    """Between the seed volume and v = 1 the branches are seeded directly; e -> 1 linearly."""
+    r = equilibrium(v, 0.0, branch)
+    assert r.converged and r.resolved
+    assert 0.0 < r.energy - 1.0 < 3.0 * (1.0 - v)
+    assert abs(r.pressure - 2.0 * r.tension / v) < 1e-9
+
+
 @pytest.mark.parametrize("branch,v,c0", STATIC_CASES)
 def test_canonical_cases(branch, v, c0):
     """Every canonical case converges on its branch, fast, and to 1e-11 in e (self-convergence:

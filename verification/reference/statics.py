@@ -375,6 +375,8 @@ class _Path:
 
 
 _PATHS: dict = {}
+#: volume at which the symmetric branches are seeded from the sphere
+SEED_V = 0.995
 STEP = 0.01
 MIN_STEP = 2e-4
 
@@ -389,7 +391,7 @@ def _seed(branch, c0, v_target):
     disc = discretisation(modes, quadrature_size(max(modes)))
     sym = branch in SYMMETRIC
     if sym:
-        v0 = 0.995
+        v0 = SEED_V
         x0 = _symmetric_seed(branch, v0, disc)
         res = newton(disc, x0, v0, c0, closure=False)
         if res.converged:
@@ -645,8 +647,14 @@ def _solve(branch, v, c0, n):
         f, g, _ = evaluate(disc, x, c0, order=1)
         res = float(np.max(np.abs(g[0] + lam[0] * g[1])))
         return _finish(branch, v, c0, n, x, lam, 0, res, modes, t0)
-    xc, lc = _solve_coarse(branch, v, c0)
     cm = _coarse_modes(branch)
+    if sym and v > SEED_V:
+        # between the seed volume and the sphere: seed directly (amplitude ~ sqrt(1 - v))
+        dc = discretisation(cm, quadrature_size(max(cm)))
+        o = newton(dc, _symmetric_seed(branch, v, dc), v, c0, closure=False)
+        xc, lc = (o.x, o.lam) if o.converged else _solve_coarse(branch, v, c0)
+    else:
+        xc, lc = _solve_coarse(branch, v, c0)
     # refine through intermediate truncations so that the final Newton needs few iterations
     nc = max(cm)
     while 2 * nc < n:
