@@ -13,9 +13,10 @@ from verification.reference import equilibrium, statics
 from verification.reference.shape_equations import solve
 
 CONVERGENCE = {
-    ("prolate", 0.8): [8, 10, 12, 14, 16, 20, 24, 32, 48],
-    ("oblate", 0.7): [8, 10, 12, 14, 16, 20, 24, 32, 48],
-    ("stomatocyte", 0.55): [32, 64, 96, 128, 160, 192, 224, 256],
+    ("prolate", 0.8, 0.0): [8, 10, 12, 14, 16, 20, 24, 32, 48],
+    ("oblate", 0.7, 0.0): [8, 10, 12, 14, 16, 20, 24, 32, 48],
+    ("stomatocyte", 0.55, 0.0): [32, 64, 96, 128, 160, 192, 224, 256],
+    ("pear", 0.8, 3.0): [16, 24, 32, 40, 48, 64, 96],
 }
 BVP_CASES = [("prolate", 0.8, 0.0), ("oblate", 0.7, 0.0), ("stomatocyte", 0.55, 0.0),
              ("prolate", 0.8, 1.0), ("oblate", 0.8, -1.0), ("prolate", 0.65, 0.0),
@@ -24,14 +25,14 @@ PEAR = ("pear", 0.8, 3.0)
 
 
 def convergence():
-    print("## e against the number of modes N (c0 = 0); reference = largest N + 32")
-    for (branch, v), ns in CONVERGENCE.items():
-        ref = equilibrium(v, 0.0, branch, elements=ns[-1] + 32).energy
-        print(f"{branch} v={v}: e_ref = {ref:.15f}")
-        print("| N | e | abs(e - e_ref) |")
+    print("## e against the number of modes N; reference = largest N + 32")
+    for (branch, v, c0), ns in CONVERGENCE.items():
+        ref = equilibrium(v, c0, branch, elements=ns[-1] + 32).energy
+        print(f"{branch} v={v} c0={c0}: e_ref = {ref:.15f}")
+        print("| N | e | abs(e - e_ref) | coefficient tail |")
         for n in ns:
-            e = equilibrium(v, 0.0, branch, elements=n).energy
-            print(f"| {n} | {e:.15f} | {abs(e - ref):.2e} |")
+            r = equilibrium(v, c0, branch, elements=n)
+            print(f"| {n} | {r.energy:.15f} | {abs(r.energy - ref):.2e} | {r.tail:.1e} |")
 
 
 def bvp():
