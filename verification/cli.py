@@ -110,6 +110,38 @@ def cmd_phase_diagram(args) -> int:
     return int(module.main(out=args.out, as_json=args.json) or 0)
 
 
+def cmd_modes(args) -> int:
+    if args.solver not in ("spline", "fem"):
+        raise UsageError(f"--solver must be spline or fem for modes, got {args.solver!r}")
+    modname = "spline_ref.dynamics" if args.solver == "spline" else "membrane_fem.dynamics"
+    try:
+        module = importlib.import_module(modname)
+    except ImportError as exc:
+        raise UsageError(f"linearised modes are not available for {args.solver} ({exc})") from None
+    dissipation = [d.strip() for d in args.dissipation.split(",") if d.strip()]
+    if args.lmax < 2:
+        raise UsageError(f"--lmax must be >= 2, got {args.lmax}")
+    if not math.isfinite(args.tension):
+        raise UsageError(f"--tension must be finite, got {args.tension}")
+    kwargs = dict(dissipation=dissipation, tension=args.tension, lmax=args.lmax)
+    if args.elements is not None:
+        kwargs["elements"] = args.elements
+    if args.degree is not None:
+        kwargs["degree"] = args.degree
+    if args.scene is not None:
+        kwargs["scene"] = args.scene
+    try:
+        d = module.modes(**kwargs)
+    except ValueError as exc:
+        raise UsageError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+    if args.json:
+        print(json.dumps(d, default=_json_default, allow_nan=False))
+    else:
+        for l, rate in d["rates"].items():
+            print(f"l = {l:>2s}: rate {rate:.12g}")
+    return 0
+
+
 def cmd_verify(args) -> int:
     from verification import report
 
@@ -137,6 +169,17 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="phase-diagram", help="output directory")
     d.add_argument("--json", action="store_true", help="print the summary as JSON")
     d.set_defaults(func=cmd_phase_diagram)
+
+    m = sub.add_parser("modes", help="linearised relaxation rates of a sphere's shape modes")
+    m.add_argument("--solver", default="spline", help="spline or fem")
+    m.add_argument("--dissipation", default="l2", help="comma list of l2, membrane, stokes")
+    m.add_argument("--tension", type=float, default=0.0, help="sigma in kappa / R0^2")
+    m.add_argument("--lmax", type=int, default=8, help="largest mode number l")
+    m.add_argument("--elements", type=int, default=None)
+    m.add_argument("--degree", type=int, default=None)
+    m.add_argument("--scene", default=None, help="scene TOML for the material constants")
+    m.add_argument("--json", action="store_true")
+    m.set_defaults(func=cmd_modes)
 
     r = sub.add_parser("verify", help="the verification run (the package's main job)")
     g = r.add_mutually_exclusive_group()
