@@ -93,13 +93,15 @@ def damping(geom: Geometry, dissipation=("l2",), mu_hat: float = 1.0, mu_tilde: 
             mu: float = 1.0) -> np.ndarray:
     """Sum of the damping matrices named in ``dissipation`` (subset of :data:`NAMES`).
 
-    ``"l2"`` brings the normal term and the artificial tangential term (``mu_tilde`` defaults to
-    ``mu_hat``, the seed's choice); ``"membrane"`` the in-membrane viscosity ``mu``.
+    ``"l2"`` brings the normal term and the artificial tangential term; ``"membrane"`` the
+    in-membrane viscosity ``mu``. ``mu_tilde`` defaults to ``mu_hat`` (the seed's choice) for L2
+    alone and to 0 when the membrane term is present (it then fixes the tangential velocity
+    physically, and an artificial term would change the physics).
     """
     names = _check_names(dissipation)
     D = 0.0
     if "l2" in names:
-        mt = mu_hat if mu_tilde is None else mu_tilde
+        mt = _mu_tilde(names, mu_hat, mu_tilde)
         g = rows(geom)
         D = D + _quadratic(geom, [(mu_hat, g["vn"]), (mt, g["vt"])])
     if "membrane" in names:
@@ -109,7 +111,7 @@ def damping(geom: Geometry, dissipation=("l2",), mu_hat: float = 1.0, mu_tilde: 
 
 def potential(geom: Geometry, Pdot, dissipation=("l2",), mu_hat: float = 1.0,
               mu_tilde: float | None = None, mu: float = 1.0) -> float:
-    """W(Pdot) by quadrature of the potential (the same rows as :func:`damping`)."""
+    """W(Pdot) by quadrature of the potential (the same rows and defaults as :func:`damping`)."""
     names = _check_names(dissipation)
     jet = velocity_jet(geom.basis, Pdot)
     g = rows(geom)
@@ -117,11 +119,17 @@ def potential(geom: Geometry, Pdot, dissipation=("l2",), mu_hat: float = 1.0,
     dS = geom.dS
     W = 0.0
     if "l2" in names:
-        mt = mu_hat if mu_tilde is None else mu_tilde
+        mt = _mu_tilde(names, mu_hat, mu_tilde)
         W += 0.5 * (dS * (mu_hat * val["vn"] ** 2 + mt * val["vt"] ** 2)).sum()
     if "membrane" in names:
         W += mu * (dS * (val["dss"] ** 2 + val["dpp"] ** 2)).sum()
     return float(W)
+
+
+def _mu_tilde(names, mu_hat, mu_tilde):
+    if mu_tilde is not None:
+        return mu_tilde
+    return 0.0 if "membrane" in names else mu_hat
 
 
 def _check_names(dissipation):

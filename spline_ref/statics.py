@@ -33,7 +33,7 @@ from . import functionals as F
 from .basis import SplineBasis
 from .constraints import pole_map
 from .geometry import Geometry, sample as sample_curve
-from .shapes import classify, spheroid_for_volume, fit_curve
+from .shapes import classify, describe, spheroid_for_volume
 
 BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
 DEFAULT_ELEMENTS = 48
@@ -326,13 +326,16 @@ class Solver:
         Z = q[:, TG.shape[1]:]
         return np.linalg.eigvalsh(Z.T @ H @ Z)
 
-    def asymmetric(self, branch, v, start_branch, v_start, direction):
+    def asymmetric(self, branch, v, start_branch, v_start, direction, release="descent"):
         """Stomatocyte or pear: from the symmetric shape, continue an extra constraint on the
         up-down asymmetry alpha away from 0. Its multiplier changes sign where the constrained
         path crosses a stationary point of the free problem; the first such point beyond the
         symmetric shape is the saddle that separates the branches. Past it the constraint is
-        released and the energy minimised (augmented Lagrangian, which descends and so does not
-        return to the saddle), then Newton polishes the minimum."""
+        released and either the energy minimised (``release="descent"``: augmented Lagrangian,
+        which descends and so does not return to the saddle; then Newton polishes the minimum) or
+        Newton applied directly (``release="newton"``: converges to the stationary shape the
+        path crosses, stable or not, as for the pear branch that bifurcates from an unstable
+        prolate)."""
         from .augmented_lagrangian import minimise
 
         x, info = self.symmetric(start_branch, v_start)
@@ -352,13 +355,20 @@ class Solver:
                 if abs(dalpha) < 1e-4:
                     return xn, info_n
                 continue
+            x_prev, lam_prev = x, lam
             x, lam = xn, info_n.multipliers
             mult = lam[-1]
             if prev_mult is not None and np.sign(mult) != np.sign(prev_mult):
-                # past the saddle: descend freely, then polish
-                cons = [area_constraint(), volume_constraint(v_start * S0 / 3.0)]
-                xm, info_m = minimise(self, x, cons, lam=lam[:-1])
-                xr, info_r = self.newton(xm, v_start, lam=info_m.multipliers)
+                # the free stationary point lies where the multiplier vanishes: interpolate
+                s = prev_mult / (prev_mult - mult)
+                x = x_prev + s * (x - x_prev)
+                lam = lam_prev + s * (lam - lam_prev)
+                if release == "descent":  # past the saddle: descend freely, then polish
+                    cons = [area_constraint(), volume_constraint(v_start * S0 / 3.0)]
+                    xm, info_m = minimise(self, x, cons, lam=lam[:-1])
+                    xr, info_r = self.newton(xm, v_start, lam=info_m.multipliers)
+                else:
+                    xr, info_r = self.newton(x, v_start, lam=lam[:-1])
                 if info_r.converged and classify(self.basis, self.T @ xr, self.c0) == branch:
                     if v_start == v:
                         return xr, info_r
@@ -378,8 +388,17 @@ class Solver:
 NECK_GRADING = ((0.2, 0.1), (0.3, 0.05), (0.5, 0.05))
 
 
+#: necks narrower than this (R0 units) get the graded parametrisation
+NARROW_NECK = 0.2
+
+
 def _graded(solver: Solver, x, info, v):
-    """Re-solve with the parametrisation graded toward small radius (necks), step by step."""
+    """Re-solve with the parametrisation graded toward small radius, step by step, if the shape
+    has a narrow neck (a wide one, as on the pears, is resolved already, and there the graded
+    Newton can jump to another stationary shape)."""
+    neck = describe(solver.basis, solver.T @ x)["neck_radius"]
+    if neck is None or neck > NARROW_NECK:
+        return x, info
     for ell, delta in NECK_GRADING:
         solver.A = F.parametrisation(ell, delta)
         xn, info_n = solver.newton(x, v, lam=info.multipliers)
@@ -401,7 +420,7 @@ def _solve_branch(solver: Solver, branch, v):
         x, info = solver.asymmetric("stomatocyte", v, "oblate", v_start, direction=-1.0)
     else:
         # pear: the prolate made up-down asymmetric (the sign picks one of two mirror images)
-        x, info = solver.asymmetric("pear", v, "prolate", v, direction=1.0)
+        x, info = solver.asymmetric("pear", v, "prolate", v, direction=1.0, release="newton")
     if not info.converged:
         return x, info
     return _graded(solver, x, info, v)

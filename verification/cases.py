@@ -11,4 +11,7 @@ STATIC_CASES = (
     ("stomatocyte", 0.55, 0.0),
     ("prolate", 0.8, 1.0),
     ("oblate", 0.8, -1.0),
+    # an unstable pear (one negative axisymmetric eigenvalue) on the branch that bifurcates from
+    # the prolate at v = 0.7526 and folds near v = 0.8905 (reference solver, issue 3)
+    ("pear", 0.8, 3.0),
 )

@@ -145,7 +145,7 @@ def cmd_modes(args) -> int:
 def cmd_verify(args) -> int:
     from verification import report
 
-    return int(report.main(quick=args.quick, full=args.full, out=args.out) or 0)
+    return int(report.main(quick=args.quick, full=args.full, out=args.out, strict=args.strict) or 0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -186,6 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--quick", action="store_true", help="a short run")
     g.add_argument("--full", action="store_true", help="the long studies too")
     r.add_argument("--out", default="verification-report", help="output directory")
+    r.add_argument("--strict", action="store_true", help="exit 1 if any claim fails")
     r.set_defaults(func=cmd_verify)
     return p
 

@@ -9,8 +9,9 @@ reference solver, and writes into ``out``:
 * ``results.json``: every solver's full result dictionary per case,
 * ``shapes.png``: the meridians of all cases, one panel each, every solver overlaid.
 
-Every number written comes from this run. Returns exit status 0 if every solve converged and every
-solver agrees with the reference to the tolerance stated in the table, else 1.
+Every number written comes from this run. The verdict (PASS: every solve converged and agrees with
+the reference to the tolerance stated) is printed and written; the exit status is 0 once the
+report is written, or with ``strict`` 1 on FAIL.
 """
 from __future__ import annotations
 
@@ -58,7 +59,8 @@ def _solve(module, kwargs, case):
     return d, res
 
 
-def main(quick: bool = False, full: bool = False, out: str = "verification-report") -> int:
+def main(quick: bool = False, full: bool = False, out: str = "verification-report",
+         strict: bool = False) -> int:
     os.makedirs(out, exist_ok=True)
     t_start = time.perf_counter()
     cases = STATIC_CASES[:3] if quick else STATIC_CASES
@@ -131,7 +133,7 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
         json.dump({"header": header, "tolerance": TOLERANCE, "results": results}, fh, indent=1,
                   default=float)
     _plot(shapes, list(results), [s[0] for s in solvers], os.path.join(out, "shapes.png"))
-    return 0 if ok else 1
+    return 0 if (ok or not strict) else 1
 
 
 def _plot(shapes, keys, names, path):

@@ -113,6 +113,19 @@ def test_stomatocyte_converges_and_agrees_at_64(degree, min_order):
         assert abs(err[-1]) < 1e-8
 
 
+def test_pear_branch_matches_reference():
+    """The unstable pear at (v, c0) = (0.8, 3): |de| measured 1.3e-6 (24 elements), 4.3e-8 (32),
+    4.9e-10 (48), 3.2e-11 (64); one negative reduced eigenvalue, as the reference finds."""
+    from verification.reference import equilibrium as reference
+
+    ref = reference(0.8, 3.0, "pear").to_dict()
+    r = equilibrium(0.8, 3.0, "pear", elements=32, degree=5)
+    assert r.converged and r.detected_branch == "pear"
+    assert abs(r.energy - ref["energy"]) < 1e-7
+    assert abs(r.tension - ref["tension"]) < 1e-4 * abs(ref["tension"])
+    assert r.min_reduced_eigenvalue < 0
+
+
 def test_sampling_and_pole_regularity():
     r = equilibrium(0.8, 0.0, "prolate", elements=16, degree=4)
     R, Z = r.sample(np.array([0.0, 0.5, 1.0]))
