@@ -1,0 +1,299 @@
+"""Constrained gradient flows of the curve: constraint matrices and the sphere's relaxation rates.
+
+The flow (seed 3.1.3) is
+
+    D(P) Pdot + L(P) lambda = f(P) = -dE/dP,    L(P)^T Pdot = 0,
+
+with D from :mod:`spline_ref.dissipation` (2n, 2n) and L (2n, m): one column per linear condition
+on the velocity. Columns built here:
+
+* pole regularity: rdot = 0 and zdot' = 0 at both poles (:func:`spline_ref.constraints.pole_rows`);
+* volume rate ``dV/dt = dV/dP . Pdot`` and global area rate ``dS/dt = dS/dP . Pdot`` (the exact
+  gradients of the functionals; continuum: -∫ v_n dS and -∫ H v_n dS);
+* local inextensibility ``∫ q div_s v dS = 0`` for every q of a pressure (tension) space Q_h, with
+  ``div_s v = (r v_t)'/(a r) - H v_n = (r' rdot' + z' zdot')/a^2 + rdot/r``. Q_h is the B-spline
+  space of degree ``p - drop`` on the same knot spans (``drop`` = 1 by default); its inf-sup
+  constant with the velocity space is measured by :func:`inf_sup`;
+* axial translation (membrane flow without bulk fluid, where it costs nothing):
+  ``∫ zdot dS = 0``, i.e. the centroid does not move (for an inextensible flow
+  d/dt ∫ z dS = ∫ zdot dS).
+
+Linearised rates of the sphere (:func:`modes`). At the unit sphere (R0 = 1) with tension sigma and
+pressure p = 2 sigma / R0 (stationary), amplitudes of the modes decay as exp(-gamma t) with gamma
+the generalised eigenvalues of ``Z^T K Z x = gamma Z^T D Z x``; K is the Hessian of
+E + sigma S - p V and Z spans the null space of L^T. Derivation of the reference rates, for an
+outward normal displacement h = R u Y_l (Y_l orthonormal on the unit sphere, axisymmetric):
+
+* energy: E + sigma S - p V changes at second order by (1/2) K_l u^2 with
+  K_l = (l-1)(l+2) [kappa l(l+1) + sigma R^2] (bending: Helfrich / Milner & Safran 1987; the
+  tension part is sigma ∫ (|grad h|^2/2 - h^2) dOmega, from dS and dV at p = 2 sigma/R);
+* L2: W = (mu_hat/2) ∫ hdot^2 dS = (mu_hat/2) R^4 udot^2, hence
+  gamma_l = (l-1)(l+2) [kappa l(l+1) + sigma R^2] / (mu_hat R^4);
+* membrane viscosity: inextensibility div_s v_t + 2 hdot/R = 0 makes the tangential flow a
+  gradient, v_t = grad psi with Lap psi = -2 hdot/R, psi = 2 R hdot/(l(l+1)). The rate of
+  deformation is d = Hess psi + (hdot/R) g with trace zero, so
+  d:d = |Hess psi|^2 - 2 (hdot/R)^2. Bochner on the sphere (Gauss curvature 1/R^2),
+  ∫ |Hess psi|^2 = ∫ (Lap psi)^2 - R^-2 ∫ |grad psi|^2, gives
+  ∫ d:d dS = 2 (l-1)(l+2) / (l(l+1)) R^2 udot^2, so W = mu ∫ d:d dS = D_l udot^2 / 2 with
+  D_l = 4 mu R^2 (l-1)(l+2) / (l(l+1)), and
+  gamma_l = K_l / D_l = l(l+1) [kappa l(l+1) + sigma R^2] / (4 mu R^2).
+  (l = 1 is the rigid translation: zero dissipation, zero stiffness.)
+* both (normal L2 term, no artificial tangential term, plus membrane viscosity, inextensible):
+  the damping coefficients add, 1/gamma = 1/gamma_L2 + 1/gamma_membrane.
+
+At the sphere the volume rate is parallel to the area rate (H = 2/R), so a volume constraint
+adds nothing to the modes l >= 2 and is not imposed in :func:`modes`.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.linalg import eigh, null_space
+from numpy.polynomial import legendre
+
+from . import functionals as F
+from .basis import SplineBasis
+from .constraints import pole_map, pole_rows
+from .dissipation import _check_names, damping, rows, velocity_jet
+from .geometry import Geometry
+from .shapes import spheroid
+
+TWO_PI = 2.0 * np.pi
+DEFAULT_ELEMENTS = 40
+DEFAULT_DEGREE = 5
+
+
+# ------------------------------------------------------------------------------ constraints
+def pressure_basis(basis: SplineBasis, drop: int = 1) -> SplineBasis:
+    """B-splines of degree ``p - drop`` on the same spans and Gauss points as ``basis``."""
+    q = basis.degree - drop
+    if q < 1 or drop < 0:
+        raise ValueError(f"pressure degree p - drop must be >= 1 (p={basis.degree}, drop={drop})")
+    return SplineBasis(basis.elements, q, nquad=basis.nquad, nderiv=1)
+
+
+def _velocity_operator(basis: SplineBasis):
+    """(elements, nquad, 6, 2(p+1)) map from an element's velocity DOFs to the velocity jet, and
+    (elements, 2(p+1)) global DOF indices."""
+    p1 = basis.degree + 1
+    N = np.moveaxis(basis.N[:3], 0, 2)  # (e, q, 3, p+1)
+    B = np.zeros(N.shape[:2] + (6, 2 * p1))
+    B[:, :, :3, :p1] = N
+    B[:, :, 3:, p1:] = N
+    dofs = np.concatenate([basis.conn, basis.conn + basis.n], axis=1)
+    return B, dofs
+
+
+def inextensibility(geom: Geometry, qbasis: SplineBasis) -> np.ndarray:
+    """(2n, nq) matrix: column I is the velocity gradient of ∫ q_I div_s v dS."""
+    basis = geom.basis
+    if qbasis.elements != basis.elements or qbasis.nquad != basis.nquad:
+        raise ValueError("pressure basis must share the spans and Gauss points of the velocity")
+    B, dofs = _velocity_operator(basis)
+    G = np.einsum("jeq,eqjm->eqm", rows(geom)["div"], B)  # (e, q, 2(p+1))
+    loc = np.einsum("eqm,eqk,eq->emk", G, qbasis.N[0], geom.dS)
+    L = np.zeros((2 * basis.n, qbasis.n))
+    np.add.at(L, (dofs[:, :, None], qbasis.conn[:, None, :]), loc)
+    return L
+
+
+def pressure_mass(geom: Geometry, qbasis: SplineBasis) -> np.ndarray:
+    """(nq, nq) mass matrix ∫ q_I q_J dS of the pressure space."""
+    Nq = qbasis.N[0]
+    loc = np.einsum("eqi,eqj,eq->eij", Nq, Nq, geom.dS)
+    M = np.zeros((qbasis.n, qbasis.n))
+    np.add.at(M, (qbasis.conn[:, :, None], qbasis.conn[:, None, :]), loc)
+    return M
+
+
+def area_rate(geom: Geometry) -> np.ndarray:
+    """(2n,) dS/dP: dS/dt = area_rate . Pdot."""
+    return F.area().gradient(geom)
+
+
+def volume_rate(geom: Geometry) -> np.ndarray:
+    """(2n,) dV/dP: dV/dt = volume_rate . Pdot."""
+    return F.volume().gradient(geom)
+
+
+def translation_rate(geom: Geometry) -> np.ndarray:
+    """(2n,) column of ∫ zdot dS (the axial centroid velocity times the area)."""
+    df = np.zeros((6,) + geom.r.shape)
+    df[3] = TWO_PI * geom.r * geom.a
+    return F.assemble_vector(geom, df)
+
+
+def constraint_matrix(geom: Geometry, dissipation=("l2",), volume: bool = False,
+                      drop: int = 1) -> np.ndarray:
+    """(2n, m) L for the named flow: poles; local inextensibility and axial translation if the
+    membrane term is present, else the global area rate; the volume rate if ``volume``."""
+    names = _check_names(dissipation)
+    cols = [pole_rows(geom.basis.n).T]
+    if "membrane" in names:
+        cols.append(inextensibility(geom, pressure_basis(geom.basis, drop)))
+        cols.append(translation_rate(geom)[:, None])
+    else:
+        cols.append(area_rate(geom)[:, None])
+    if volume:
+        cols.append(volume_rate(geom)[:, None])
+    return np.concatenate(cols, axis=1)
+
+
+def admissible_velocities(L: np.ndarray) -> np.ndarray:
+    """(2n, k) orthonormal basis Z of {Pdot : L^T Pdot = 0}; ValueError if L is rank deficient."""
+    Z = null_space(L.T)
+    rank = L.shape[0] - Z.shape[1]
+    if rank < L.shape[1]:
+        raise ValueError(f"constraint columns are dependent: rank {rank} < {L.shape[1]}")
+    return Z
+
+
+def inf_sup(elements: int, degree: int, drop: int = 1, P=None) -> float:
+    """Discrete inf-sup constant of (velocity splines of degree p, pressure degree p - drop).
+
+    beta = min_q sup_v ∫ q div_s v dS / (|v|_V |q|_0), with |v|_V^2 = 2 W_membrane + ∫ |v|^2 dS
+    (= v^T (D_mem + D_L2n + D_L2t) v at unit viscosities) on velocities that keep the poles
+    regular, and |q|_0^2 = ∫ q^2 dS. Computed as the square root of the smallest generalised
+    eigenvalue of (L^T Z (Z^T A Z)^-1 Z^T L) y = beta^2 M_Q y. Default curve: the unit sphere.
+    """
+    basis = SplineBasis(elements, degree)
+    P = unit_sphere(basis) if P is None else P
+    geom = Geometry(basis, P)
+    qb = pressure_basis(basis, drop)
+    A = damping(geom, ["l2", "membrane"], mu_tilde=1.0)
+    Z = pole_map(basis.n, fix_translation=False)
+    Lz = Z.T @ inextensibility(geom, qb)
+    S = Lz.T @ np.linalg.solve(Z.T @ A @ Z, Lz)
+    ev = eigh(0.5 * (S + S.T), pressure_mass(geom, qb), eigvals_only=True)
+    return float(np.sqrt(max(ev[0], 0.0)))
+
+
+# ------------------------------------------------------------------------------ the sphere
+def unit_sphere(basis: SplineBasis) -> np.ndarray:
+    """(2n,) control points of the unit sphere (least-squares fit, polar-angle parametrisation,
+    centred at z = 0)."""
+    P = spheroid(basis, pole_map(basis.n), 1.0)
+    n = basis.n
+    P[n:] -= 0.5 * (P[n] + P[-1])
+    return P
+
+
+def reference_rate(l, dissipation=("l2",), tension=0.0, kappa=1.0, R0=1.0, mu_hat=1.0, mu=1.0):
+    """Amplitude relaxation rate of mode l of the sphere (module docstring), 1/time."""
+    names = _check_names(dissipation)
+    l = np.asarray(l, dtype=float)
+    K = (l - 1) * (l + 2) * (kappa * l * (l + 1) + tension * R0**2)
+    D = 0.0
+    if "l2" in names:
+        D = D + mu_hat * R0**4
+    if "membrane" in names:
+        D = D + 4.0 * mu * R0**2 * (l - 1) * (l + 2) / (l * (l + 1))
+    return K / D
+
+
+def _normal_velocity(basis, geom, V):
+    """(k, elements, nquad) normal velocity of the k columns of V (2n, k)."""
+    n = basis.n
+    loc = V.reshape(2, n, -1)[:, basis.conn]  # (2, e, p+1, k)
+    jet = np.einsum("deqj,cejk->kcdeq", basis.N[:3], loc).reshape(V.shape[1], 6, *geom.r.shape)
+    return np.einsum("jeq,kjeq->keq", rows(geom)["vn"], jet)
+
+
+def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, scene=None,
+          drop: int = 1, mu_tilde=None) -> dict:
+    """Linearised amplitude relaxation rates gamma_l, l = 2..lmax, of the unit sphere.
+
+    Unit material constants (kappa = R0 = 1, mu_hat = mu = 1; rates in kappa / (mu R0^2) or
+    kappa / (mu_hat R0^4)). ``dissipation``: list (or comma string) of ``l2``, ``membrane``.
+    ``tension``: sigma in kappa / R0^2; the pressure is 2 sigma so that the sphere is stationary.
+    Each rate is the eigenvalue whose eigenvector's normal velocity has the largest share in
+    P_l(cos theta); ``purity`` is that share (1 for a clean mode). Returns a JSON-able dict.
+    """
+    t0 = time.perf_counter()
+    if scene is not None:
+        raise ValueError("scene files are not supported by spline_ref.dynamics.modes yet")
+    names = _check_names(dissipation)
+    elements = DEFAULT_ELEMENTS if elements is None else int(elements)
+    degree = DEFAULT_DEGREE if degree is None else int(degree)
+    lmax = int(lmax)
+    tension = float(tension)
+    if not np.isfinite(tension):
+        raise ValueError(f"tension must be finite, got {tension}")
+    if lmax < 2:
+        raise ValueError(f"lmax must be >= 2, got {lmax}")
+    if degree < 3:
+        raise ValueError(f"degree must be >= 3 (curvature needs C^1 tangents), got {degree}")
+    if elements < max(4, lmax):
+        raise ValueError(f"need at least max(4, lmax) = {max(4, lmax)} elements, got {elements}")
+
+    basis = SplineBasis(elements, degree)
+    P = unit_sphere(basis)
+    geom = Geometry(basis, P)
+    K = (F.energy().hessian(geom) + tension * F.area().hessian(geom)
+         - 2.0 * tension * F.volume().hessian(geom))
+    D = damping(geom, names, mu_tilde=mu_tilde)
+    L = constraint_matrix(geom, names, drop=drop)
+    Z = admissible_velocities(L)
+    Kz, Dz = Z.T @ K @ Z, Z.T @ D @ Z
+    gam, X = eigh(0.5 * (Kz + Kz.T), 0.5 * (Dz + Dz.T))
+    V = Z @ X
+
+    # Legendre content of the normal velocity of every eigenvector
+    vn = _normal_velocity(basis, geom, V)
+    x = np.clip(geom.z / np.sqrt(geom.area / (4 * np.pi)), -1.0, 1.0)
+    Pl = legendre.legvander(x, lmax + 2)  # (e, q, lmax+3)
+    dS = geom.dS
+    proj = np.einsum("keq,eql,eq->kl", vn, Pl, dS)
+    norm_l = np.einsum("eql,eq->l", Pl**2, dS)
+    norm_vn = np.einsum("keq,eq->k", vn**2, dS)
+    share = proj**2 / norm_l / np.where(norm_vn > 0, norm_vn, np.inf)[:, None]
+    rates, purity, errors = {}, {}, {}
+    for l in range(2, lmax + 1):
+        k = int(np.argmax(share[:, l]))
+        rates[str(l)] = float(gam[k])
+        purity[str(l)] = float(share[k, l])
+        ref = float(reference_rate(l, names, tension))
+        errors[str(l)] = float(abs(gam[k] - ref) / abs(ref))
+    return {
+        "solver": "spline",
+        "rates": rates,
+        "reference": {str(l): float(reference_rate(l, names, tension))
+                      for l in range(2, lmax + 1)},
+        "relative_error": errors,
+        "purity": purity,
+        "elements": elements,
+        "degree": degree,
+        "pressure_degree": degree - drop if "membrane" in names else None,
+        "dissipation": list(names),
+        "tension": tension,
+        "pressure": 2.0 * tension,
+        "rate_units": "amplitude rate, kappa/(mu R0^2) (membrane) or kappa/(mu_hat R0^4) (l2)",
+        "stationarity_residual": float(np.abs(Z.T @ (F.energy().gradient(geom)
+                                                      + tension * F.area().gradient(geom)
+                                                      - 2 * tension * F.volume().gradient(geom))
+                                              ).max()),
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+# ------------------------------------------------------------------------------ the flow
+def flow_velocity(basis: SplineBasis, P, dissipation=("l2",), C0: float = 0.0, kappa: float = 1.0,
+                  volume: bool = False, drop: int = 1, mu_hat: float = 1.0, mu_tilde=None,
+                  mu: float = 1.0):
+    """Velocity of the constrained gradient flow at the curve P.
+
+    Solves the KKT system [[D, L], [L^T, 0]] [Pdot, lambda] = [-dE/dP, 0] (D, L of this module
+    and :mod:`spline_ref.dissipation`). Returns (Pdot (2n,), lambda (m,), W) with W the
+    dissipation potential; along the flow dE/dt = dE/dP . Pdot = -2 W.
+    """
+    names = _check_names(dissipation)
+    geom = Geometry(basis, P)
+    f = -F.energy(C0=C0, kappa=kappa).gradient(geom)
+    D = damping(geom, names, mu_hat=mu_hat, mu_tilde=mu_tilde, mu=mu)
+    L = constraint_matrix(geom, names, volume=volume, drop=drop)
+    m = L.shape[1]
+    A = np.block([[D, L], [L.T, np.zeros((m, m))]])
+    sol = np.linalg.solve(A, np.concatenate([f, np.zeros(m)]))
+    Pdot, lam = sol[: D.shape[0]], sol[D.shape[0]:]
+    return Pdot, lam, 0.5 * Pdot @ D @ Pdot

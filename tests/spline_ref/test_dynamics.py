@@ -1,0 +1,207 @@
+"""Constraint matrices against direct quadrature and finite differences, inf-sup stability of the
+pressure space, the flow's energy identity, and the sphere's relaxation rates against the
+derived formulas (spline_ref/dynamics.py docstring)."""
+import json
+
+import numpy as np
+import pytest
+
+from spline_ref import dynamics as Dy
+from spline_ref import functionals as F
+from spline_ref.basis import SplineBasis
+from spline_ref.constraints import pole_map
+from spline_ref.geometry import Geometry
+
+
+def wobbly_curve(basis, seed=0):
+    rng = np.random.default_rng(seed)
+    g = basis.greville()
+    th = np.pi * (g + 0.08 * np.sin(2 * np.pi * g))
+    r = 0.9 * np.sin(th) * (1 + 0.05 * rng.standard_normal(g.size))
+    z = -1.3 * np.cos(th) + 0.03 * rng.standard_normal(g.size)
+    r[0] = r[-1] = 0.0
+    return np.concatenate([r, z])
+
+
+def random_velocity(n, seed=3):
+    rng = np.random.default_rng(seed)
+    T = pole_map(n, fix_translation=False)
+    return T @ rng.standard_normal(T.shape[1])
+
+
+def direct_fields(basis, P, V):
+    """div_s v (Cartesian form), v_n, H, dS at the Gauss points from dense basis tables."""
+    u, w = basis.u.ravel(), basis.w.ravel()
+    B = basis.evaluate(u, 2)
+    n = basis.n
+    r, r1, r2 = (B[d] @ P[:n] for d in range(3))
+    z1, z2 = B[1] @ P[n:], B[2] @ P[n:]
+    rd, rd1, zd, zd1 = B[0] @ V[:n], B[1] @ V[:n], B[0] @ V[n:], B[1] @ V[n:]
+    a = np.hypot(r1, z1)
+    H = (-r2 * z1 + r1 * z2) / a**3 + z1 / (r * a)
+    div = (r1 * rd1 + z1 * zd1) / a**2 + rd / r
+    vn = (-z1 * rd + r1 * zd) / a
+    return dict(div=div, vn=vn, H=H, zd=zd, dS=2 * np.pi * r * a * w, u=u)
+
+
+@pytest.mark.parametrize("degree,drop", [(3, 1), (4, 1), (5, 1), (5, 2)])
+def test_inextensibility_against_direct_quadrature(degree, drop):
+    basis = SplineBasis(9, degree)
+    P = wobbly_curve(basis)
+    geom = Geometry(basis, P)
+    qb = Dy.pressure_basis(basis, drop)
+    L = Dy.inextensibility(geom, qb)
+    rng = np.random.default_rng(1)
+    for seed in range(3):
+        V = random_velocity(basis.n, seed)
+        qc = rng.standard_normal(qb.n)
+        d = direct_fields(basis, P, V)
+        q = qb.evaluate(d["u"], 0)[0] @ qc
+        np.testing.assert_allclose(qc @ L.T @ V, (q * d["div"] * d["dS"]).sum(), rtol=1e-12)
+        # the seed's form (r v_t)'/(a r) - H v_n, via a finite-difference (r v_t)'
+        h = 1e-6
+
+        def rvt(x):
+            B = basis.evaluate(x, 1)
+            n = basis.n
+            r1, z1 = B[1] @ P[:n], B[1] @ P[n:]
+            return (B[0] @ P[:n]) * (r1 * (B[0] @ V[:n]) + z1 * (B[0] @ V[n:])) / np.hypot(r1, z1)
+
+        u = d["u"]
+        r = basis.evaluate(u, 0)[0] @ P[: basis.n]
+        a = d["dS"] / (2 * np.pi * r * basis.w.ravel())
+        div_seed = (rvt(u + h) - rvt(u - h)) / (2 * h) / (a * r) - d["H"] * d["vn"]
+        np.testing.assert_allclose(div_seed, d["div"], rtol=1e-6,
+                                   atol=1e-7 * np.abs(d["div"]).max())
+    # dilation: div_s v = 2, so L^T P = 2 ∫ q dS
+    ones = qb.interpolate(lambda x: np.ones_like(x))
+    np.testing.assert_allclose(ones @ L.T @ P, 2 * geom.area, rtol=1e-12)
+
+
+def test_rates_of_global_quantities():
+    # many Gauss points: the continuum forms below hold after an integration by parts, which the
+    # quadrature of the non-polynomial integrands only approximates
+    # measured gap: 9e-6 (6 points), 6e-10 (16), 3e-16 (32)
+    basis = SplineBasis(10, 4, nquad=32)
+    P = wobbly_curve(basis, 2)
+    V = random_velocity(basis.n, 5)
+    geom = Geometry(basis, P)
+    d = direct_fields(basis, P, V)
+    h = 1e-6
+
+    def fd(fun):
+        return (fun.value(Geometry(basis, P + h * V))
+                - fun.value(Geometry(basis, P - h * V))) / (2 * h)
+
+    np.testing.assert_allclose(Dy.area_rate(geom) @ V, fd(F.area()), rtol=1e-8)
+    np.testing.assert_allclose(Dy.volume_rate(geom) @ V, fd(F.volume()), rtol=1e-8)
+    # continuum forms (closed surface, inward normal): dS/dt = -∫ H v_n dS, dV/dt = -∫ v_n dS
+    np.testing.assert_allclose(Dy.area_rate(geom) @ V, -(d["H"] * d["vn"] * d["dS"]).sum(),
+                               rtol=1e-10)
+    np.testing.assert_allclose(Dy.volume_rate(geom) @ V, -(d["vn"] * d["dS"]).sum(), rtol=1e-10)
+    np.testing.assert_allclose(Dy.translation_rate(geom) @ V, (d["zd"] * d["dS"]).sum(), rtol=1e-12)
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_inf_sup_does_not_collapse(degree):
+    """Pressure degree p - 1 on the sphere; measured 0.67 - 0.71 for 8 - 128 elements, p = 3..5."""
+    betas = [Dy.inf_sup(e, degree, drop=1) for e in (8, 16, 32, 64)]
+    assert min(betas) > 0.6
+    assert betas[-1] > 0.99 * betas[-2]
+
+
+@pytest.mark.slow
+def test_inf_sup_on_equilibrium_shapes():
+    """On a prolate (v = 0.8) and an oblate discocyte (v = 0.6) the p - 1 pair stays at 0.69-0.71
+    up to 128 elements, while p - 0 and p - 2 decay under refinement on the prolate."""
+    from spline_ref.statics import equilibrium
+
+    for v, branch in ((0.8, "prolate"), (0.6, "oblate")):
+        betas = []
+        for e in (16, 32, 64, 128):
+            res = equilibrium(v, branch=branch, elements=e, degree=5)
+            assert res.converged
+            betas.append(Dy.inf_sup(e, 5, drop=1, P=res.P))
+        assert min(betas) > 0.65 and betas[-1] > 0.99 * betas[-2]
+
+
+@pytest.mark.parametrize("dissipation", [["l2"], ["membrane"], ["l2", "membrane"]])
+def test_energy_identity_of_the_flow(dissipation):
+    """dE/dt (finite difference along Pdot) = -2 W, and the constraints hold."""
+    basis = SplineBasis(12, 5)
+    P = wobbly_curve(basis, 3)
+    Pdot, lam, W = Dy.flow_velocity(basis, P, dissipation, C0=0.4, volume=True)
+    h = 1e-6 / np.abs(Pdot).max()
+    E = F.energy(C0=0.4)
+    dE = (E.value(Geometry(basis, P + h * Pdot)) - E.value(Geometry(basis, P - h * Pdot))) / (2 * h)
+    assert W > 0
+    np.testing.assert_allclose(dE, -2 * W, rtol=1e-7)
+    L = Dy.constraint_matrix(Geometry(basis, P), dissipation, volume=True)
+    assert np.abs(L.T @ Pdot).max() < 1e-10 * np.abs(Pdot).max()
+
+
+SPHERE_TOL = 1e-6  # brief's acceptance; measured max over l = 2..8 at 48 elements: 6e-9 - 1e-8
+
+
+@pytest.mark.parametrize("tension", [0.0, 3.0, -1.5])
+@pytest.mark.parametrize("dissipation", [["l2"], ["membrane"], ["l2", "membrane"]])
+def test_sphere_rates(dissipation, tension):
+    d = Dy.modes(dissipation, tension=tension, lmax=8, elements=48, degree=5)
+    assert list(d["rates"]) == [str(l) for l in range(2, 9)]
+    for l in range(2, 9):
+        ref = Dy.reference_rate(l, dissipation, tension)
+        assert abs(d["rates"][str(l)] - ref) < SPHERE_TOL * abs(ref), (l, d["rates"][str(l)], ref)
+        assert d["purity"][str(l)] > 1 - 1e-9
+    json.dumps(d, allow_nan=False)
+
+
+@pytest.mark.parametrize("dissipation", [["l2"], ["membrane"]])
+def test_sphere_rate_convergence_order(dissipation):
+    """Rate error ~ h^(2(p-1)) for the fourth-order problem; measured ~ h^9.5 - h^10.6 at p = 5
+    from 16 to 32 elements: assert at least order 8."""
+    e16 = max(Dy.modes(dissipation, elements=16)["relative_error"].values())
+    e32 = max(Dy.modes(dissipation, elements=32)["relative_error"].values())
+    assert e16 / e32 > 2.0**8
+
+
+def test_l2_rates_do_not_depend_on_the_artificial_tangential_viscosity():
+    base = Dy.modes(["l2"], elements=48)["rates"]
+    for mt in (1e-2, 1e2):
+        r = Dy.modes(["l2"], elements=48, mu_tilde=mt)["rates"]
+        for l in base:
+            assert abs(r[l] - base[l]) < 1e-7 * base[l]
+
+
+def test_reference_rates_closed_forms():
+    l = np.arange(2, 9)
+    np.testing.assert_allclose(Dy.reference_rate(l, ["l2"]), (l - 1) * l * (l + 1) * (l + 2))
+    np.testing.assert_allclose(Dy.reference_rate(l, ["membrane"]), l**2 * (l + 1) ** 2 / 4)
+    both = 1 / (1 / Dy.reference_rate(l, ["l2"], 2.0) + 1 / Dy.reference_rate(l, ["membrane"], 2.0))
+    np.testing.assert_allclose(Dy.reference_rate(l, ["l2", "membrane"], 2.0), both)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(dissipation=["viscous"]), "unknown dissipation"),
+    (dict(dissipation=["stokes"]), "stokes"),
+    (dict(dissipation=["l2"], scene="a.toml"), "scene"),
+    (dict(dissipation=["l2"], lmax=1), "lmax"),
+    (dict(dissipation=["l2"], lmax=12, elements=8), "elements"),
+    (dict(dissipation=["l2"], degree=2), "degree"),
+    (dict(dissipation=["membrane"], degree=3, drop=3), "pressure degree"),
+])
+def test_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Dy.modes(**kwargs)
+
+
+def test_cli_modes(capsys):
+    from verification.cli import main
+
+    assert main(["modes", "--solver", "spline", "--dissipation", "membrane,l2", "--tension", "1",
+                 "--lmax", "5", "--elements", "32", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["dissipation"] == ["membrane", "l2"] and d["elements"] == 32
+    for l in range(2, 6):
+        ref = Dy.reference_rate(l, ["l2", "membrane"], 1.0)
+        assert abs(d["rates"][str(l)] - ref) < 1e-5 * ref
+    assert main(["modes", "--solver", "spline", "--dissipation", "stokes"]) == 2
