@@ -179,6 +179,21 @@ class Functional:
         return val, grad, hess
 
 
+def combined_second_jet_derivative(geom: Geometry, terms) -> np.ndarray:
+    """d2/dj2 of sum_k coef_k f_k for terms ((coef, Functional), ...): one complex step of the
+    summed exact first derivatives (six evaluations in all instead of six per functional)."""
+    j = geom.jet.astype(complex)
+    out = np.empty((6,) + j.shape, dtype=float)
+    for k in range(6):
+        jk = j.copy()
+        jk[k] += 1j * _CSTEP
+        acc = 0.0
+        for coef, fun in terms:
+            acc = acc + coef * fun.density(jk, **fun.params)[1].imag
+        out[:, k] = acc / _CSTEP
+    return out
+
+
 def assemble_vector(geom: Geometry, df: np.ndarray) -> np.ndarray:
     """Scatter sum_q w B^T df: df is (6, elements, nquad) in jet order."""
     basis = geom.basis

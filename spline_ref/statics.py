@@ -112,18 +112,16 @@ def kkt_newton(basis, T, x, constraints, energy, penalty, lam=None, tol=1e-10, m
         g = F.assemble_vector(geom, dE + penalty * dA)
         cv = np.empty(nc)
         G = np.empty((g.size, nc))
-        d2 = 0.0
         for i, c in enumerate(constraints):
-            cv[i], G[:, i], d2c = c.parts(geom, second=need_jac)
-            if need_jac:
-                d2 = d2 + lam[i] * d2c
+            cv[i], G[:, i], _ = c.parts(geom, second=False)
         res = np.concatenate([T.T @ (g + G @ lam), cv])
         if not np.all(np.isfinite(res)):
             return None
         jac = None
         if need_jac:
-            d2 = d2 + energy.second_jet_derivative(geom) + penalty * A.second_jet_derivative(geom)
-            H = F.assemble_matrix(geom, d2)
+            terms = [(1.0, energy), (penalty, A)]
+            terms += [(li * coef, fun) for li, c in zip(lam, constraints) for coef, fun in c.terms]
+            H = F.assemble_matrix(geom, F.combined_second_jet_derivative(geom, terms))
             TG = T.T @ G
             jac = np.block([[T.T @ H @ T, TG], [TG.T, np.zeros((nc, nc))]])
         return res, jac, g, G
@@ -255,13 +253,13 @@ class Solver:
     def x_of(self, P):
         return np.linalg.lstsq(self.T, np.asarray(P).ravel(), rcond=None)[0]
 
-    def newton(self, x, v, lam=None, extra=()):
+    def newton(self, x, v, lam=None, extra=(), tol=None):
         cons = [area_constraint()]
         if v < 1.0:
             cons.append(volume_constraint(v * S0 / 3.0))
         cons.extend(extra)
         x, info = kkt_newton(self.basis, self.T, x, cons, self.E, self.penalty, lam=lam,
-                             tol=self.tol, A=self.A)
+                             tol=self.tol if tol is None else tol, A=self.A)
         self.iterations += info.iterations
         return x, info
 
@@ -359,10 +357,11 @@ class Solver:
             x, lam = xn, info_n.multipliers
             mult = lam[-1]
             if prev_mult is not None and np.sign(mult) != np.sign(prev_mult):
-                # the free stationary point lies where the multiplier vanishes: interpolate
-                s = prev_mult / (prev_mult - mult)
-                x = x_prev + s * (x - x_prev)
-                lam = lam_prev + s * (lam - lam_prev)
+                if release == "newton":
+                    # the free stationary point lies where the multiplier vanishes: interpolate
+                    s = prev_mult / (prev_mult - mult)
+                    x = x_prev + s * (x - x_prev)
+                    lam = lam_prev + s * (lam - lam_prev)
                 if release == "descent":  # past the saddle: descend freely, then polish
                     cons = [area_constraint(), volume_constraint(v_start * S0 / 3.0)]
                     xm, info_m = minimise(self, x, cons, lam=lam[:-1])
