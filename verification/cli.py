@@ -76,6 +76,22 @@ def _format_table(d: dict) -> str:
     return "\n".join(lines)
 
 
+def _resolution(args, **kwargs) -> dict:
+    """kwargs plus --elements and --degree when given (else the solver's defaults)."""
+    for key in ("elements", "degree"):
+        if getattr(args, key) is not None:
+            kwargs[key] = getattr(args, key)
+    return kwargs
+
+
+def _call(fun, kwargs):
+    """Call a solver; its ValueError (impossible input) becomes a one-line usage error."""
+    try:
+        return fun(**kwargs)
+    except ValueError as exc:
+        raise UsageError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+
+
 def cmd_equilibrium(args) -> int:
     v = args.reduced_volume
     if not (math.isfinite(v) and 0.0 < v <= 1.0):
@@ -83,16 +99,8 @@ def cmd_equilibrium(args) -> int:
     if not math.isfinite(args.c0):
         raise UsageError(f"--c0 must be finite, got {args.c0}")
     module = _load_solver(args.solver)
-    kwargs = dict(reduced_volume=v, c0=args.c0, branch=args.branch)
-    if args.elements is not None:
-        kwargs["elements"] = args.elements
-    if args.degree is not None:
-        kwargs["degree"] = args.degree
-    try:
-        result = module.equilibrium(**kwargs)
-    except ValueError as exc:
-        raise UsageError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
-    d = result.to_dict()
+    kwargs = _resolution(args, reduced_volume=v, c0=args.c0, branch=args.branch)
+    d = _call(module.equilibrium, kwargs).to_dict()
     if args.json:
         print(json.dumps(_finite_or_null(d), default=_json_default, allow_nan=False))
     else:
@@ -123,17 +131,10 @@ def cmd_modes(args) -> int:
         raise UsageError(f"--lmax must be >= 2, got {args.lmax}")
     if not math.isfinite(args.tension):
         raise UsageError(f"--tension must be finite, got {args.tension}")
-    kwargs = dict(dissipation=dissipation, tension=args.tension, lmax=args.lmax)
-    if args.elements is not None:
-        kwargs["elements"] = args.elements
-    if args.degree is not None:
-        kwargs["degree"] = args.degree
+    kwargs = _resolution(args, dissipation=dissipation, tension=args.tension, lmax=args.lmax)
     if args.scene is not None:
         kwargs["scene"] = args.scene
-    try:
-        d = module.modes(**kwargs)
-    except ValueError as exc:
-        raise UsageError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+    d = _call(module.modes, kwargs)
     if args.json:
         print(json.dumps(d, default=_json_default, allow_nan=False))
     else:
