@@ -43,6 +43,10 @@ outward normal displacement h = R u Y_l (Y_l orthonormal on the unit sphere, axi
 
 At the sphere the volume rate is parallel to the area rate (H = 2/R), so a volume constraint
 adds nothing to the modes l >= 2 and is not imposed in :func:`modes`.
+
+The nonlinear flow: :func:`flow_velocity` solves the KKT system at one curve; :func:`relax`
+integrates it (:mod:`spline_ref.integrators`) from a P_l perturbation of the sphere and measures
+the amplitude's decay rate and the energy identity dE/dt = -2 W along the trajectory.
 """
 from __future__ import annotations
 
@@ -57,7 +61,7 @@ from .basis import SplineBasis
 from .constraints import pole_map, pole_rows
 from .dissipation import _check_names, damping, rows, velocity_jet
 from .geometry import Geometry
-from .shapes import spheroid
+from .shapes import fit_curve, spheroid
 
 TWO_PI = 2.0 * np.pi
 DEFAULT_ELEMENTS = 40
@@ -297,3 +301,93 @@ def flow_velocity(basis: SplineBasis, P, dissipation=("l2",), C0: float = 0.0, k
     sol = np.linalg.solve(A, np.concatenate([f, np.zeros(m)]))
     Pdot, lam = sol[: D.shape[0]], sol[D.shape[0]:]
     return Pdot, lam, 0.5 * Pdot @ D @ Pdot
+
+
+# ------------------------------------------------------------------------------ relaxation
+def perturbed_sphere(basis: SplineBasis, l: int = 2, amplitude: float = 1e-3) -> np.ndarray:
+    """(2n,) curve rho(theta) = 1 + amplitude P_l(cos theta) (polar-angle parametrisation),
+    rescaled to area 4 pi and centred at z = 0 between the poles."""
+    c = np.zeros(l + 1)
+    c[l] = amplitude
+
+    def rho(u):
+        return 1.0 + legendre.legval(-np.cos(np.pi * u), c)
+
+    P = fit_curve(basis, pole_map(basis.n), lambda u: rho(u) * np.sin(np.pi * u),
+                  lambda u: -rho(u) * np.cos(np.pi * u))
+    n = basis.n
+    P[n:] -= 0.5 * (P[n] + P[-1])
+    return P
+
+
+def legendre_amplitudes(basis: SplineBasis, P, lmax: int) -> np.ndarray:
+    """(lmax+1,) coefficients a_l of the radius rho(x) = sum a_l P_l(x), x = cos theta, about the
+    surface centroid: a_l = (2l+1)/2 ∫_{-1}^{1} rho P_l dx by the curve's quadrature."""
+    g = Geometry(basis, P)
+    zc = (g.z * g.dS).sum() / g.area
+    dz = g.z - zc
+    rho = np.sqrt(g.r**2 + dz**2)
+    drho = (g.r * g.r1 + dz * g.z1) / rho
+    x = dz / rho
+    dx = (g.z1 * rho - dz * drho) / rho**2  # dx/du
+    V = legendre.legvander(x, lmax)
+    return (2 * np.arange(lmax + 1) + 1) / 2 * np.einsum("eql,eq->l", V, rho * dx * basis.w)
+
+
+def relax(l: int = 2, amplitude: float = 1e-3, dissipation=("l2",), elements: int = 16,
+          degree: int = DEFAULT_DEGREE, t_end: float | None = None, method: str = "bdf2",
+          h: float | None = None, rtol: float = 1e-8, atol: float = 1e-11,
+          volume: bool = False, mu_tilde=None) -> dict:
+    """Integrate the flow D Pdot + L lambda = -dE/dP, L^T Pdot = 0 from a P_l perturbation of the
+    unit sphere (kappa = 1, C0 = 0, unit viscosities) with :mod:`spline_ref.integrators`.
+
+    ``t_end`` defaults to 4 / gamma_l (the linearised amplitude rate), ``h`` (fixed-step methods)
+    to t_end / 200. Returns arrays t, amplitude (a_l), energy E, dissipation W at the accepted
+    steps, and:
+
+    * ``rate``: -slope of a least-squares line through log|a_l| over ALL accepted steps (the
+      rule), with ``fit_residual`` the RMS residual of that line; ``rate_reference`` gamma_l;
+    * ``energy_identity``: max over the run of |E(t) - E(0) + 2 ∫_0^t W dt| / (E(0) - E(t_end)),
+      the integral by the trapezoidal rule (vanishes as the step shrinks; the exact identity
+      dE/dP . Pdot = -2 W holds at every state).
+    """
+    from . import integrators
+
+    names = _check_names(dissipation)
+    if l < 2:
+        raise ValueError(f"l must be >= 2, got {l}")
+    basis = SplineBasis(int(elements), int(degree))
+    P0 = perturbed_sphere(basis, l, amplitude)
+    gamma = float(reference_rate(l, names))
+    t_end = 4.0 / gamma if t_end is None else float(t_end)
+    if h is None and method != "rk45":
+        h = t_end / 200
+
+    def rhs(t, y):
+        return flow_velocity(basis, y, names, volume=volume, mu_tilde=mu_tilde)[0]
+
+    t0 = time.perf_counter()
+    res = integrators.solve(rhs, (0.0, t_end), P0, method=method, h=h, rtol=rtol, atol=atol)
+    E_fun = F.energy()
+    amp, E, W = [], [], []
+    for k in range(res.y.shape[1]):
+        y = res.y[:, k]
+        amp.append(legendre_amplitudes(basis, y, l)[l])
+        E.append(E_fun.value(Geometry(basis, y)))
+        W.append(flow_velocity(basis, y, names, volume=volume, mu_tilde=mu_tilde)[2])
+    amp, E, W = np.array(amp), np.array(E), np.array(W)
+    t = res.t
+    coef = np.polyfit(t, np.log(np.abs(amp)), 1)
+    resid = np.log(np.abs(amp)) - np.polyval(coef, t)
+    dissipated = np.concatenate([[0.0], np.cumsum(0.5 * (W[1:] + W[:-1]) * np.diff(t))])
+    ident = np.abs(E - E[0] + 2 * dissipated).max() / (E[0] - E[-1])
+    return {
+        "t": t, "amplitude": amp, "energy": E, "dissipation_potential": W,
+        "rate": float(-coef[0]), "rate_reference": gamma,
+        "fit_residual": float(np.sqrt(np.mean(resid**2))),
+        "energy_identity": float(ident),
+        "status": res.status, "message": res.message, "nsteps": res.nsteps, "nfev": res.nfev,
+        "njev": res.njev, "nrejected": res.nrejected, "method": method, "h": h,
+        "elements": basis.elements, "degree": basis.degree, "dissipation": list(names),
+        "seconds": time.perf_counter() - t0,
+    }

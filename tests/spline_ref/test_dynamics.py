@@ -205,3 +205,41 @@ def test_cli_modes(capsys):
         ref = Dy.reference_rate(l, ["l2", "membrane"], 1.0)
         assert abs(d["rates"][str(l)] - ref) < 1e-5 * ref
     assert main(["modes", "--solver", "spline", "--dissipation", "stokes"]) == 2
+
+
+def test_perturbed_sphere_and_its_legendre_amplitudes():
+    basis = SplineBasis(16, 5)
+    a = Dy.legendre_amplitudes(basis, Dy.perturbed_sphere(basis, 3, 2e-3), 6)
+    # area rescaling changes a_0 and a_3 at O(amplitude^2); measured |a_1| = 1e-9 (the centroid,
+    # O(amplitude^2)), the others 1e-11 (fit error)
+    np.testing.assert_allclose(a[3], 2e-3, rtol=1e-5)
+    assert abs(a[0] - 1) < 1e-5 and abs(a[1]) < 1e-8
+    assert np.abs(np.delete(a, [0, 1, 3])).max() < 1e-10
+
+
+def test_relax_l2_decays_at_the_linearised_rate_with_the_energy_identity():
+    """P_2 perturbation 1e-4 of the unit sphere, L2 flow, BDF2 with 200 and 400 steps over
+    4 / gamma_2. Measured: rate errors 1.1e-4 and 8.9e-6 (BDF2, O(h^2)); their Richardson
+    extrapolation -2.4e-5 (the O(amplitude) nonlinearity: -2.0e-4 at amplitude 1e-3);
+    energy-identity defects 5.9e-4 and 1.5e-4 (trapezoidal rule in time, O(h^2))."""
+    gamma = Dy.reference_rate(2, ["l2"])
+    runs = [Dy.relax(2, 1e-4, ["l2"], elements=16, h=4 / gamma / m) for m in (200, 400)]
+    for d in runs:
+        assert d["status"] == 0 and d["nsteps"] in (200, 400)
+        assert np.all(np.diff(d["energy"]) < 0) and np.all(d["dissipation_potential"] >= 0)
+        assert abs(d["amplitude"][-1] / d["amplitude"][0] - np.exp(-4)) < 1e-3 * np.exp(-4)
+    r200, r400 = runs[0]["rate"], runs[1]["rate"]
+    assert abs(r400 - gamma) < 1e-4 * gamma
+    r_ex = r400 + (r400 - r200) / 3
+    assert abs(r_ex - gamma) < 5e-5 * gamma
+    i200, i400 = runs[0]["energy_identity"], runs[1]["energy_identity"]
+    assert i400 < 2e-4 and 3.5 < i200 / i400 < 4.5
+
+
+@pytest.mark.slow
+def test_relax_membrane_decays_at_the_linearised_rate():
+    """Membrane viscosity, local inextensibility: gamma_2 = 9 (measured 8.99944 at 400 steps)."""
+    gamma = Dy.reference_rate(2, ["membrane"])
+    d = Dy.relax(2, 1e-4, ["membrane"], elements=16, h=4 / gamma / 400)
+    assert d["status"] == 0
+    assert abs(d["rate"] - gamma) < 1e-4 * gamma and d["energy_identity"] < 2e-4
