@@ -243,3 +243,14 @@ def test_relax_membrane_decays_at_the_linearised_rate():
     d = Dy.relax(2, 1e-4, ["membrane"], elements=16, h=4 / gamma / 400)
     assert d["status"] == 0
     assert abs(d["rate"] - gamma) < 1e-4 * gamma and d["energy_identity"] < 2e-4
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("degree", [4, 5])
+@pytest.mark.parametrize("dissipation", [["l2"], ["membrane"]])
+def test_sphere_rate_asymptotic_order(dissipation, degree):
+    """From 32 to 64 elements the max rate error (l = 2..8) falls as h^(2(p-1)); measured orders
+    6.4 (p = 4) and 8.7 - 8.2 (p = 5)."""
+    e = [max(Dy.modes(dissipation, elements=m, degree=degree)["relative_error"].values())
+         for m in (32, 64)]
+    assert np.log2(e[0] / e[1]) > 2 * (degree - 1) - 0.3
