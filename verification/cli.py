@@ -143,6 +143,20 @@ def cmd_modes(args) -> int:
     return 0
 
 
+def cmd_relax(args) -> int:
+    modname = {"spline": "spline_ref.relaxation", "fem": "membrane_fem.relaxation"}.get(args.solver)
+    if modname is None:
+        raise UsageError(f"--solver must be spline or fem for relax, got {args.solver!r}")
+    try:
+        module = importlib.import_module(modname)
+    except ImportError as exc:
+        raise UsageError(f"relaxation is not available for {args.solver} ({exc})") from None
+    summary = _call(module.run, dict(scene=args.scene, out=args.out, quiet=args.quiet or args.json))
+    if args.json:
+        print(json.dumps(_finite_or_null(summary), default=_json_default, allow_nan=False))
+    return 0 if summary.get("status") == "finished" else 1
+
+
 def cmd_verify(args) -> int:
     from verification import report
 
@@ -181,6 +195,14 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--scene", default=None, help="scene TOML for the material constants")
     m.add_argument("--json", action="store_true")
     m.set_defaults(func=cmd_modes)
+
+    x = sub.add_parser("relax", help="relax a scene (TOML file or shipped scene name)")
+    x.add_argument("scene", help="path to a scene TOML file, or the name of a shipped scene")
+    x.add_argument("--solver", default="spline", help="spline or fem")
+    x.add_argument("--out", default=None, help="output directory (default: runs/NAME)")
+    x.add_argument("--quiet", action="store_true", help="no progress line")
+    x.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    x.set_defaults(func=cmd_relax)
 
     r = sub.add_parser("verify", help="the verification run (the package's main job)")
     g = r.add_mutually_exclusive_group()
