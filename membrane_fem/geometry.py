@@ -105,6 +105,22 @@ class HermiteCurve:
         z = np.sum(x[self.nfield:][ed] * scale * val, axis=0)
         return r.reshape(u.shape), z.reshape(u.shape)
 
+    def evaluate(self, x: np.ndarray, u) -> tuple[np.ndarray, ...]:
+        """(r, z, dr/du, dz/du) at parameters ``u`` in [0, 1], 1D array (n,) each, exactly."""
+        flat = np.asarray(u, dtype=float).ravel()
+        if np.any(flat < 0.0) or np.any(flat > 1.0):
+            raise ValueError("u must lie in [0, 1]")
+        k = np.clip(np.searchsorted(self.nodes, flat, side="right") - 1, 0, self.elements - 1)
+        h = self.nodes[k + 1] - self.nodes[k]
+        val, d1, _ = hermite_reference((flat - self.nodes[k]) / h)  # (4, n)
+        scale = np.array([np.ones_like(h), h, np.ones_like(h), h])
+        ed = self.basis.element_dofs[:, k]  # (4, n)
+        out = []
+        for fld in (x[:self.nfield], x[self.nfield:]):
+            c = fld[ed] * scale
+            out.append((np.sum(c * val, axis=0), np.sum(c * d1, axis=0) / h))
+        return out[0][0], out[1][0], out[0][1], out[1][1]
+
     def interpolate(self, curve) -> np.ndarray:
         """Hermite interpolant of an analytic meridian.
 

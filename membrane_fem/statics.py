@@ -26,11 +26,12 @@ from scipy.optimize import brentq
 
 from membrane_fem import constraints as cons
 from membrane_fem import functionals as fn
+from membrane_fem.element import hermite_reference
 from membrane_fem.geometry import DEFAULT_INTORDER, HermiteCurve, make_nodes
 
 BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
 S0 = 4.0 * np.pi
-DEFAULT_ELEMENTS = {"stomatocyte": 64}  # 32 for the other branches
+DEFAULT_ELEMENTS = {"stomatocyte": 64, "pear": 64}  # 32 for the other branches
 DEFAULT_PARAMETRISATION = "spacing"
 DEFAULT_WEIGHTS = {"spacing": 1.0, "seed": 1e-2}
 PATH_PENALTY = 1e-2  # weight of the seed functional while the shape is found (robust Newton)
@@ -43,6 +44,10 @@ DEFAULT_GRADING = 0.0
 DIRECT_MAXITER = 8  # Newton iterations allowed for the direct switch to the final parametrisation
 PATH_TOL = 1e-6  # KKT residual at which the intermediate (path) solves stop
 STEP_TOL = 1e-11  # relative size of a Newton correction at rounding level
+ADAPT_NECK = 0.2  # a posteriori mesh adaptation only for shapes with a neck narrower than this
+ADAPT_PASSES = 2  # measured: the second pass gains 3x at 64 elements, a third nothing
+ADAPT_LAMBDA = 10.0  # R0^3: weight of the curvature-jump density in the mesh monitor
+ADAPT_POWER = 0.5  # monitor 1 + (ADAPT_LAMBDA K)^ADAPT_POWER, K = [k1] / h^2 at the nodes
 SYMMETRY_TOL = 1e-6  # |centroid - pole midpoint| / z extent below this counts as up-down symmetric
 
 
@@ -368,6 +373,67 @@ def cup(curve: HermiteCurve, reduced_volume: float, phi: float = np.radians(65.0
     return x
 
 
+# --- a posteriori mesh adaptation (narrow necks) -------------------------------------------------
+
+def curvature_jumps(curve: HermiteCurve, x: np.ndarray) -> np.ndarray:
+    """|[k1]| at the interior nodes, shape (elements - 1,) (1/R0 units).
+
+    The cubic Hermite meridian is C1, so k1 = b/a^3 jumps at the nodes; the jump falls like h^2
+    times a derivative of the curvature and serves as the local error indicator.
+    """
+    h = np.diff(curve.nodes)
+    scale = np.array([np.ones_like(h), h, np.ones_like(h), h])
+    k1 = []
+    for xi in (0.0, 1.0):
+        _, d1, d2 = hermite_reference(np.array([xi]))
+        (dr, ddr), (dz, ddz) = [
+            (np.sum(c * d1, axis=0) / h, np.sum(c * d2, axis=0) / (h * h))
+            for c in (fld[curve.basis.element_dofs] * scale
+                      for fld in (x[:curve.nfield], x[curve.nfield:]))]
+        k1.append((dr * ddz - ddr * dz) / np.hypot(dr, dz) ** 3)
+    return np.abs(k1[1][:-1] - k1[0][1:])
+
+
+def adapted_mesh(curve: HermiteCurve, x: np.ndarray, elements: int, lam: float = ADAPT_LAMBDA,
+                 power: float = ADAPT_POWER, samples_per_element: int = 200):
+    """Mesh graded by the curvature jumps of a converged shape, and the shape transferred to it.
+
+    Density along arc length m(s) = 1 + (lam K)^power with K = |[k1]| / h_s^2 at the nodes (h_s
+    the mean arc length of the two adjacent elements), linear between nodes; the new nodes
+    equidistribute int m ds and sit at u_k = s_k / L, so that the node-spacing functional with
+    plain arc length (l_e = L h_e at its minimum) keeps them there. The returned DOF vector is the
+    Hermite interpolant of the old shape at the new nodes with speed L (arc-length
+    parametrisation). Returns (HermiteCurve, x (ndof,)).
+    """
+    K = curvature_jumps(curve, x)
+    le = fn.element_lengths(curve, x)
+    s_nodes = np.concatenate([[0.0], np.cumsum(le)])
+    L = s_nodes[-1]
+    K = K / (0.5 * (le[1:] + le[:-1])) ** 2
+    m = 1.0 + (lam * np.concatenate([[K[0]], K, [K[-1]]])) ** power
+    W = np.concatenate([[0.0], np.cumsum(0.5 * (m[1:] + m[:-1]) * le)])
+    sk = np.interp(np.linspace(0.0, W[-1], elements + 1), W, s_nodes)
+    # old parameter at the arc lengths sk (trapezoidal arc length on a fine grid, rescaled to L)
+    uu = np.linspace(0.0, 1.0, curve.elements * samples_per_element + 1)
+    _, _, dr, dz = curve.evaluate(x, uu)
+    a = np.hypot(dr, dz)
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * np.diff(uu))])
+    uk = np.interp(sk, s * (L / s[-1]), uu)
+    nodes = sk / L
+    nodes[0], nodes[-1] = 0.0, 1.0
+    new = HermiteCurve(nodes, intorder=curve.intorder)
+    rk, zk, drk, dzk = curve.evaluate(x, uk)
+    ak = np.hypot(drk, dzk)
+    return new, new.interpolate(lambda _: (rk, zk, L * drk / ak, L * dzk / ak))
+
+
+def neck_radius(curve: HermiteCurve, x: np.ndarray, samples: int = 4001) -> float:
+    """Smallest interior local minimum of r(u) (R0 units), inf if r has none (no neck)."""
+    r, _ = curve.sample(x, np.linspace(0.0, 1.0, samples))
+    i = np.flatnonzero((r[1:-1] < r[:-2]) & (r[1:-1] <= r[2:])) + 1
+    return float(r[i].min()) if i.size else np.inf
+
+
 # --- branch recognition --------------------------------------------------------------------------
 
 def shape_metrics(curve: HermiteCurve, x: np.ndarray, samples: int = 2001) -> dict:
@@ -429,6 +495,7 @@ class EquilibriumResult:
     curve: HermiteCurve = field(repr=False)
     x: np.ndarray = field(repr=False)
     metrics: dict = field(default_factory=dict, repr=False)
+    adapt_passes: int = 0
 
     solver = "fem"
 
@@ -436,7 +503,7 @@ class EquilibriumResult:
         keys = ("branch", "reduced_volume", "c0", "energy", "area", "volume", "tension",
                 "pressure", "elements", "degree", "seconds", "converged", "iterations",
                 "kkt_residual", "message", "branch_detected", "parametrisation", "penalty",
-                "grading")
+                "grading", "adapt_passes")
         d = {"solver": self.solver}
         d.update({k: getattr(self, k) for k in keys})
         d["reduced_volume_computed"] = _reduced_volume(self.area, self.volume)
@@ -496,11 +563,11 @@ def _validate(reduced_volume, c0, branch, elements, degree):
 
 def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=None, *,
                 parametrisation=DEFAULT_PARAMETRISATION, penalty=None, monitor_scale=None,
-                grading=DEFAULT_GRADING,
+                grading=DEFAULT_GRADING, adapt=None,
                 intorder=DEFAULT_INTORDER, tol=1e-10) -> EquilibriumResult:
     """Equilibrium shape of reduced volume v and reduced spontaneous curvature c0 on a branch.
 
-    ``elements`` cubic Hermite elements (default 32, 64 for the stomatocyte) on a mesh of u in
+    ``elements`` cubic Hermite elements (default 32, 64 for the stomatocyte and the pear) on a mesh of u in
     [0, 1] (``grading`` > 0 refines toward the poles, < 0 toward the equator; measured not to
     pay); ``degree`` must be None or 3. ``parametrisation`` "spacing" (default: node-spacing
     functional, weight ``penalty``, default 1, arc length weighted by curvature with
@@ -512,6 +579,10 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
     At v = 1 the sphere is the only admissible shape and the area and volume gradients are
     parallel: only the area is constrained, p = 0 is reported and sigma comes from the area alone
     (c0 (1 - c0/2) in the continuum). ``result.sample(u)`` evaluates at the Hermite parameter u.
+    ``adapt`` passes of a posteriori mesh adaptation (:func:`adapted_mesh`, curvature-jump
+    monitor) follow; default None: ADAPT_PASSES when the shape has a neck (interior local minimum
+    of r) narrower than ADAPT_NECK, else none. Measured on the stomatocyte at v = 0.55: the
+    error in e at 64 elements falls from 1.1e-7 (uniform mesh) to 3.2e-9.
     """
     t0 = time.perf_counter()
     v = _validate(reduced_volume, c0, branch, elements, degree)
@@ -563,8 +634,24 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
                 its += sol.iterations
                 if not sol.converged:
                     break
+    passes = 0
+    if adapt is None:
+        adapt = ADAPT_PASSES if sol.converged and v < 1.0 and \
+            neck_radius(curve, sol.x) < ADAPT_NECK else 0
+    if sol.converged and adapt > 0:
+        # the mesh carries the grading: plain arc-length node spacing on the adapted mesh
+        final = Penalty(spacing=eps)
+        for _ in range(int(adapt)):
+            ca, xa = adapted_mesh(curve, sol.x, n)
+            sa = newton_kkt(ca, xa, c0, final, cl, mult0=sol.multipliers, tol=tol)
+            its += sa.iterations
+            if not (sa.converged and _is_branch(ca, sa.x, branch)):
+                break  # keep the last good shape (its mesh and its accuracy)
+            curve, sol, passes = ca, sa, passes + 1
     named = dict(zip(names, sol.multipliers))
-    return _result(branch, v, c0, curve, sol, named, t0, final, grading, its)
+    res = _result(branch, v, c0, curve, sol, named, t0, final, grading, its)
+    res.adapt_passes = passes
+    return res
 
 
 def continuation(curve, x, mult, start, end, penalty, tol, max_halvings=12):

@@ -26,7 +26,9 @@ def references():
 
 @pytest.fixture(scope="module")
 def fem64():
-    return {case: equilibrium(case[1], case[2], case[0], elements=64) for case in STATIC_CASES}
+    # the pear with the default number of elements (64): the default call must find it
+    return {case: equilibrium(case[1], case[2], case[0], elements=None if case[0] == "pear" else 64)
+            for case in STATIC_CASES}
 
 
 # --- the sphere (v = 1) ---------------------------------------------------------------------------
@@ -95,7 +97,7 @@ def test_shape_is_translated_to_the_pole_midpoint_and_symmetric():
 
 # --- the canonical cases against the reference solver -------------------------------------------
 
-@pytest.mark.parametrize("case", [c for c in STATIC_CASES if c[0] != "stomatocyte"])
+@pytest.mark.parametrize("case", [c for c in STATIC_CASES if c[0] not in ("stomatocyte", "pear")])
 def test_agrees_with_reference_at_64_elements(case, references, fem64):
     """|e - e_ref| <= 1e-8 (measured 1.6e-10 .. 5.1e-10); sigma and p to 5e-8 (measured <= 1e-8)."""
     r, ref = fem64[case], references[case]
@@ -107,13 +109,77 @@ def test_agrees_with_reference_at_64_elements(case, references, fem64):
 
 
 def test_stomatocyte_against_reference_at_64_elements(references, fem64):
-    """The neck needs resolution: at 64 elements |e - e_ref| = 1.1e-7 (measured; 1.1e-8 at 96,
-    2.1e-9 at 128, see the slow study). This does NOT meet the 1e-8-at-64 target."""
+    """The narrow neck (r = 0.096) is resolved by two passes of curvature-jump mesh adaptation:
+    |e - e_ref| = 3.2e-9 at 64 elements (uniform mesh: 1.1e-7); sigma 5.9e-8, p 2.1e-7 off."""
     case = ("stomatocyte", 0.55, 0.0)
     r, ref = fem64[case], references[case]
-    assert r.converged and r.branch_detected == "stomatocyte"
-    assert abs(r.energy - ref["energy"]) < 2e-7
-    assert abs(r.tension - ref["tension"]) < 1e-5 and abs(r.pressure - ref["pressure"]) < 2e-5
+    assert r.converged and r.branch_detected == "stomatocyte" and r.adapt_passes == 2
+    assert abs(r.energy - ref["energy"]) < 1e-8
+    assert abs(r.tension - ref["tension"]) < 2e-7 and abs(r.pressure - ref["pressure"]) < 6e-7
+    assert abs(r.area - 4 * np.pi) < 1e-10 and abs(r.volume - case[1] * 4 * np.pi / 3) < 1e-10
+    assert abs(statics.neck_radius(r.curve, r.x) - ref["neck_radius"]) < 1e-5
+
+
+def test_pear_against_reference_at_64_elements(references, fem64):
+    """The unstable pear at (v, c0) = (0.8, 3) on the branch from the prolate: |e - e_ref| =
+    2.2e-9 at 64 elements (1.0e-8 at 48); sigma 1.9e-7, p 4.2e-7 off. The neck is wide (0.34):
+    no mesh adaptation."""
+    case = ("pear", 0.8, 3.0)
+    r, ref = fem64[case], references[case]
+    assert r.converged and r.branch_detected == "pear" and r.adapt_passes == 0 and r.elements == 64
+    assert abs(r.energy - ref["energy"]) < 1e-8
+    assert abs(r.tension - ref["tension"]) < 6e-7 and abs(r.pressure - ref["pressure"]) < 1.2e-6
+    assert abs(r.area - 4 * np.pi) < 1e-10 and abs(r.volume - case[1] * 4 * np.pi / 3) < 1e-10
+    assert abs(statics.neck_radius(r.curve, r.x) - ref["neck_radius"]) < 1e-5
+    # not the prolate it started from: that one is stable and lower in energy
+    pro = equilibrium(0.8, 3.0, "prolate", elements=32)
+    assert pro.converged and pro.energy < r.energy - 1e-2
+
+
+def test_mesh_adaptation_gains_on_the_stomatocyte_at_32_elements(references):
+    """Measured at 32 elements: 7.8e-6 on the uniform mesh, 1.4e-7 after two adaptation passes."""
+    e_ref = references[("stomatocyte", 0.55, 0.0)]["energy"]
+    uni = equilibrium(0.55, 0.0, "stomatocyte", elements=32, adapt=0)
+    ada = equilibrium(0.55, 0.0, "stomatocyte", elements=32)
+    assert uni.converged and ada.converged and uni.adapt_passes == 0 and ada.adapt_passes == 2
+    assert 0.0 < ada.energy - e_ref < (uni.energy - e_ref) / 20.0
+
+
+def test_adapted_mesh_transfers_the_shape_and_grades_toward_the_curvature_jumps():
+    """The transferred curve is the old one (sampled positions agree to interpolation accuracy),
+    the nodes increase, and the new elements are shortest where the curvature jumps were largest."""
+    r = equilibrium(0.55, 0.0, "stomatocyte", elements=32, adapt=0)
+    jumps = statics.curvature_jumps(r.curve, r.x)
+    new, x = statics.adapted_mesh(r.curve, r.x, 32)
+    assert new.elements == 32 and np.all(np.diff(new.nodes) > 0.0)
+    # same geometry: the new nodes lie on the old curve (up to the fine-grid arc-length error)
+    rn, zn = new.sample(x, new.nodes)
+    uu = np.linspace(0.0, 1.0, 20001)
+    ro, zo = r.sample(uu)
+    dist = np.min(np.hypot(rn[:, None] - ro[None, :], zn[:, None] - zo[None, :]), axis=1)
+    assert dist.max() < 1e-3
+    # where the old jumps peak, the new elements are shorter than the uniform size
+    from membrane_fem import functionals as fn
+    le_new = fn.element_lengths(new, x)
+    s_peak = np.cumsum(fn.element_lengths(r.curve, r.x))[np.argmax(jumps)]
+    k = np.searchsorted(np.cumsum(le_new), s_peak)
+    assert le_new[k] < 0.6 * le_new.mean()
+
+
+def test_curvature_jumps_vanish_for_a_circle_and_neck_radius():
+    """The Hermite interpolant of a circle parametrised by arc length has nearly constant k1:
+    the jumps are at interpolation level; a sphere has no neck (inf); the waist of the prolate
+    at v = 0.8 (r = 0.575) is too wide for adaptation."""
+    from membrane_fem.geometry import HermiteCurve
+
+    curve = HermiteCurve(np.linspace(0.0, 1.0, 17))
+    t = lambda u: np.pi * u
+    x = curve.interpolate(lambda u: (np.sin(t(u)), -np.cos(t(u)), np.pi * np.cos(t(u)),
+                                     np.pi * np.sin(t(u))))
+    assert statics.curvature_jumps(curve, x).max() < 1e-3
+    assert statics.neck_radius(curve, x) == np.inf
+    r = equilibrium(0.8, 0.0, "prolate", elements=16)
+    assert 0.5 < statics.neck_radius(r.curve, r.x) < r.metrics["max_r"] and r.adapt_passes == 0
 
 
 def test_prolate_converges_at_measured_order(references):
@@ -133,8 +199,10 @@ def test_branch_is_the_branch_asked(case, fem64):
     assert classify(m) == case[0]
     if case[0] in ("prolate", "oblate"):
         assert abs(m["asymmetry"]) < 1e-9
-    else:
+    elif case[0] == "stomatocyte":
         assert not m["z_monotone"] and m["north_below_top"] > 0.5
+    else:
+        assert m["z_monotone"] and abs(m["asymmetry"]) > 1e-2
 
 
 # --- interface ----------------------------------------------------------------------------------
