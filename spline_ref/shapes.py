@@ -42,8 +42,17 @@ def fit_curve(basis: SplineBasis, T: np.ndarray, rfun, zfun, m: int | None = Non
 
 
 def spheroid(basis, T, aspect):
-    """Spheroid with z semi-axis / r semi-axis = aspect, area 4 pi, parametrised by polar angle."""
-    return fit_curve(basis, T, lambda u: np.sin(np.pi * u), lambda u: -aspect * np.cos(np.pi * u))
+    """Spheroid with z semi-axis / r semi-axis = aspect, area 4 pi, parametrised by arc length
+    (the constant speed that the parametrisation penalty asks for)."""
+    th = np.linspace(0.0, np.pi, 2001)
+    speed = np.sqrt(np.cos(th) ** 2 + (aspect * np.sin(th)) ** 2)
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(th))])
+    s /= s[-1]
+
+    def theta(u):
+        return np.interp(u, s, th)
+
+    return fit_curve(basis, T, lambda u: np.sin(theta(u)), lambda u: -aspect * np.cos(theta(u)))
 
 
 def reduced_volume(basis, P) -> float:

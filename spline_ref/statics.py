@@ -42,6 +42,10 @@ MIN_ELEMENTS = 4
 #: weight of the parametrisation penalty, in units of kappa / R0^2 (see module docstring)
 DEFAULT_PENALTY = 1e-2
 S0 = 4.0 * np.pi
+#: c0 = 0 branch ends from the reference solver's phase diagram (issue 3): the stomatocyte fold
+#: and the reduced volume where the oblate's poles touch
+STOMATOCYTE_FOLD = 0.660850327
+OBLATE_CONTACT = 0.502670058
 
 
 class Constraint:
@@ -234,6 +238,13 @@ def _check_inputs(reduced_volume, c0, branch, elements, degree):
         raise ValueError(f"the {branch} branch does not exist at v = 1 (only the sphere does)")
     if branch == "pear" and c0 == 0.0:
         raise ValueError("the pear branch needs c0 != 0 (at c0 = 0 there are no stationary pears)")
+    # branch ends at c0 = 0 located by the reference solver (verification/phase_diagram.py)
+    if c0 == 0.0 and branch == "stomatocyte" and reduced_volume > STOMATOCYTE_FOLD:
+        raise ValueError(f"the stomatocyte branch at c0 = 0 exists only for v <= "
+                         f"{STOMATOCYTE_FOLD} (its fold), got v = {reduced_volume}")
+    if c0 == 0.0 and branch == "oblate" and reduced_volume < OBLATE_CONTACT:
+        raise ValueError(f"the oblate branch at c0 = 0 ends at v = {OBLATE_CONTACT} where its poles "
+                         f"touch, got v = {reduced_volume}")
 
 
 class Solver:
@@ -295,7 +306,7 @@ class Solver:
         return self.x_of(P)
 
     #: below these v a spheroid is too far from the equilibrium for a direct Newton solve
-    DIRECT_LIMIT = {"prolate": 0.6, "oblate": 0.9}
+    DIRECT_LIMIT = {"prolate": 0.75, "oblate": 0.9}
 
     def symmetric(self, branch, v):
         """Prolate or oblate: Newton from the spheroid of volume v, or continuation in v from
@@ -369,6 +380,7 @@ class Solver:
                 else:
                     xr, info_r = self.newton(x, v_start, lam=lam[:-1])
                 if info_r.converged and classify(self.basis, self.T @ xr, self.c0) == branch:
+                    xr, info_r = _graded(self, xr, info_r, v_start)
                     if v_start == v:
                         return xr, info_r
                     return self.continuation(xr, v_start, v, lam=info_r.multipliers, dv=0.02)
@@ -414,15 +426,13 @@ def _solve_branch(solver: Solver, branch, v):
     if branch in ("prolate", "oblate"):
         return solver.symmetric(branch, v)
     if branch == "stomatocyte":
-        v_start = min(v, 0.6)
+        v_start = min(max(v, 0.55), 0.6)  # where the oblate exists and the path is known to work
         # the up-down asymmetric mode of the discocyte: poles move down relative to the rim
         x, info = solver.asymmetric("stomatocyte", v, "oblate", v_start, direction=-1.0)
     else:
         # pear: the prolate made up-down asymmetric (the sign picks one of two mirror images)
         x, info = solver.asymmetric("pear", v, "prolate", v, direction=1.0, release="newton")
-    if not info.converged:
-        return x, info
-    return _graded(solver, x, info, v)
+    return x, info
 
 
 def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=None,

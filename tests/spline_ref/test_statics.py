@@ -126,6 +126,31 @@ def test_pear_branch_matches_reference():
     assert r.min_reduced_eigenvalue < 0
 
 
+@pytest.mark.parametrize("branch,v,c0,tol", [
+    # 48 elements, degree 5; measured |de|: 6.8e-10, 2.5e-7, 4.1e-11, 2.0e-7, 2.3e-8, 1.4e-11
+    ("prolate", 0.5, 0.0, 5e-9),
+    ("prolate", 0.4, 0.0, 1e-6),
+    ("oblate", 0.52, 0.0, 1e-9),
+    ("stomatocyte", 0.5, 0.0, 1e-6),
+    ("stomatocyte", 0.65, 0.0, 1e-7),
+    ("oblate", 0.7, 1.0, 1e-9),
+])
+def test_branches_across_volumes(branch, v, c0, tol):
+    """Continuation reaches the branch away from the canonical points too."""
+    from verification.reference import equilibrium as reference
+
+    r = equilibrium(v, c0, branch, elements=48, degree=5)
+    assert r.converged and r.detected_branch == branch
+    assert abs(r.energy - reference(v, c0, branch).to_dict()["energy"]) < tol
+
+
+def test_branch_ends_are_input_errors():
+    with pytest.raises(ValueError, match="fold"):
+        equilibrium(0.7, 0.0, "stomatocyte")
+    with pytest.raises(ValueError, match="poles"):
+        equilibrium(0.45, 0.0, "oblate")
+
+
 def test_sampling_and_pole_regularity():
     r = equilibrium(0.8, 0.0, "prolate", elements=16, degree=4)
     R, Z = r.sample(np.array([0.0, 0.5, 1.0]))
