@@ -315,8 +315,10 @@ def shipped() -> list[str]:
     """Names of the scenes shipped in ``spline_ref/scene_files``."""
     from importlib.resources import files
 
-    return sorted(p.name[:-5] for p in files("spline_ref").joinpath("scene_files").iterdir()
-                  if p.name.endswith(".toml"))
+    folder = files("spline_ref").joinpath("scene_files")
+    if not folder.is_dir():
+        return []
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
 def load(scene) -> Scene:
