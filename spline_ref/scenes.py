@@ -311,11 +311,21 @@ def loads(text: str, default_name: str = "scene") -> Scene:
     return from_dict(data, default_name)
 
 
-def shipped() -> list[str]:
-    """Names of the scenes shipped in ``spline_ref/scene_files``."""
+def _scene_dir():
+    """The package data folder ``spline_ref/scene_files`` (importlib.resources; falls back to the
+    module's directory when the package is imported as a namespace, as an editable install from
+    another working directory may do)."""
     from importlib.resources import files
 
-    folder = files("spline_ref").joinpath("scene_files")
+    try:
+        return files(__package__).joinpath("scene_files")
+    except (TypeError, NotADirectoryError, FileNotFoundError):
+        return Path(__file__).with_name("scene_files")
+
+
+def shipped() -> list[str]:
+    """Names of the scenes shipped in ``spline_ref/scene_files``."""
+    folder = _scene_dir()
     if not folder.is_dir():
         return []
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
@@ -328,10 +338,8 @@ def load(scene) -> Scene:
     path = Path(scene)
     if path.is_file():
         return loads(path.read_text(), default_name=path.stem)
-    from importlib.resources import files
-
     name = str(scene)[:-5] if str(scene).endswith(".toml") else str(scene)
-    res = files("spline_ref").joinpath("scene_files", name + ".toml")
+    res = _scene_dir().joinpath(name + ".toml")
     if "/" not in name and res.is_file():
         return loads(res.read_text(), default_name=name)
     raise ValueError(f"scene {scene!r} is neither a TOML file nor a shipped scene "
