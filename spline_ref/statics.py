@@ -355,9 +355,17 @@ class Solver:
         dalpha = 0.02 * direction
         alpha = 0.0
         prev_mult = None
+        last = None  # (x, lam, alpha) of the previous point, for a secant predictor
         for _ in range(400):
             alpha += dalpha
-            xn, info_n = self.newton(x, v_start, lam=lam, extra=[asymmetry_constraint(n, alpha)])
+            cons = [asymmetry_constraint(n, alpha)]
+            xn, info_n = None, None
+            if last is not None:
+                sc = (alpha - last[2]) / (alpha - dalpha - last[2])
+                xn, info_n = self.newton(x + (sc - 1) * (x - last[0]), v_start,
+                                         lam=lam + (sc - 1) * (lam - last[1]), extra=cons)
+            if info_n is None or not info_n.converged:
+                xn, info_n = self.newton(x, v_start, lam=lam, extra=cons)
             if not info_n.converged:
                 alpha -= dalpha
                 dalpha *= 0.5
@@ -365,6 +373,7 @@ class Solver:
                     return xn, info_n
                 continue
             x_prev, lam_prev = x, lam
+            last = (x, lam, alpha - dalpha)
             x, lam = xn, info_n.multipliers
             mult = lam[-1]
             if prev_mult is not None and np.sign(mult) != np.sign(prev_mult):
