@@ -394,23 +394,40 @@ def curvature_jumps(curve: HermiteCurve, x: np.ndarray) -> np.ndarray:
     return np.abs(k1[1][:-1] - k1[0][1:])
 
 
-def adapted_mesh(curve: HermiteCurve, x: np.ndarray, elements: int, lam: float = ADAPT_LAMBDA,
-                 power: float = ADAPT_POWER, samples_per_element: int = 200):
-    """Mesh graded by the curvature jumps of a converged shape, and the shape transferred to it.
+def jump_density(curve: HermiteCurve, x: np.ndarray, lam: float = ADAPT_LAMBDA,
+                 power: float = ADAPT_POWER) -> np.ndarray:
+    """Mesh density at the nodes, 1 + (lam K)^power, K = |[k1]| / h_s^2, shape (elements + 1,).
 
-    Density along arc length m(s) = 1 + (lam K)^power with K = |[k1]| / h_s^2 at the nodes (h_s
-    the mean arc length of the two adjacent elements), linear between nodes; the new nodes
-    equidistribute int m ds and sit at u_k = s_k / L, so that the node-spacing functional with
-    plain arc length (l_e = L h_e at its minimum) keeps them there. The returned DOF vector is the
-    Hermite interpolant of the old shape at the new nodes with speed L (arc-length
-    parametrisation). Returns (HermiteCurve, x (ndof,)).
+    h_s is the mean arc length of the two elements at the node; the pole values copy their
+    neighbours. With the indicator ~ h^2 times a curvature derivative, K estimates that
+    derivative; power 1/2 is the equidistribution exponent measured best (1/3, 0.4 worse).
     """
-    K = curvature_jumps(curve, x)
+    le = fn.element_lengths(curve, x)
+    K = curvature_jumps(curve, x) / (0.5 * (le[1:] + le[:-1])) ** 2
+    return 1.0 + (lam * np.concatenate([[K[0]], K, [K[-1]]])) ** power
+
+
+def radius_density(curve: HermiteCurve, x: np.ndarray, ell: float, delta: float) -> np.ndarray:
+    """Mesh density sqrt(1 + ell^2 / (r^2 + delta^2)) at the nodes, shape (elements + 1,): the
+    a priori grading toward small r of the spline solver (a study here: measured not to pay)."""
+    r = x[curve.r_value]
+    return np.sqrt(1.0 + ell * ell / (r * r + delta * delta))
+
+
+def remesh(curve: HermiteCurve, x: np.ndarray, elements: int, density: np.ndarray,
+           samples_per_element: int = 200):
+    """Mesh graded by a density along arc length, and the shape transferred to it.
+
+    ``density`` (elements of ``curve`` + 1,) is given at the old nodes and taken linear in arc
+    length between them; the new nodes equidistribute int m ds and sit at u_k = s_k / L, so that
+    the node-spacing functional with plain arc length (l_e = L h_e at its minimum) keeps them
+    there. The returned DOF vector is the Hermite interpolant of the old shape at the new nodes
+    with speed L (arc-length parametrisation). Returns (HermiteCurve, x (ndof,)).
+    """
     le = fn.element_lengths(curve, x)
     s_nodes = np.concatenate([[0.0], np.cumsum(le)])
     L = s_nodes[-1]
-    K = K / (0.5 * (le[1:] + le[:-1])) ** 2
-    m = 1.0 + (lam * np.concatenate([[K[0]], K, [K[-1]]])) ** power
+    m = np.asarray(density, dtype=float)
     W = np.concatenate([[0.0], np.cumsum(0.5 * (m[1:] + m[:-1]) * le)])
     sk = np.interp(np.linspace(0.0, W[-1], elements + 1), W, s_nodes)
     # old parameter at the arc lengths sk (trapezoidal arc length on a fine grid, rescaled to L)
@@ -425,6 +442,31 @@ def adapted_mesh(curve: HermiteCurve, x: np.ndarray, elements: int, lam: float =
     rk, zk, drk, dzk = curve.evaluate(x, uk)
     ak = np.hypot(drk, dzk)
     return new, new.interpolate(lambda _: (rk, zk, L * drk / ak, L * dzk / ak))
+
+
+def adapted_mesh(curve: HermiteCurve, x: np.ndarray, elements: int, lam: float = ADAPT_LAMBDA,
+                 power: float = ADAPT_POWER):
+    """:func:`remesh` with the curvature-jump density :func:`jump_density`."""
+    return remesh(curve, x, elements, jump_density(curve, x, lam, power))
+
+
+def refine(curve, x, c0, penalty, constraints, mult, branch, elements, density, passes, tol):
+    """``passes`` rounds of remesh-and-solve; ``density(curve, x)`` gives the mesh density.
+
+    Returns (curve, KKTSolution, passes done, Newton iterations); stops at the first pass whose
+    Newton solve fails or leaves the branch and keeps the last good shape (``mult`` and the
+    input solution stand for pass 0).
+    """
+    sol = KKTSolution(x, np.asarray(mult), True, 0, np.nan, "input")
+    done, its = 0, 0
+    for _ in range(int(passes)):
+        ca, xa = remesh(curve, sol.x, elements, density(curve, sol.x))
+        sa = newton_kkt(ca, xa, c0, penalty, constraints, mult0=sol.multipliers, tol=tol)
+        its += sa.iterations
+        if not (sa.converged and _is_branch(ca, sa.x, branch)):
+            break
+        curve, sol, done = ca, sa, done + 1
+    return curve, sol, done, its
 
 
 def neck_radius(curve: HermiteCurve, x: np.ndarray, samples: int = 4001) -> float:
@@ -592,6 +634,10 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
     eps = DEFAULT_WEIGHTS[parametrisation] if penalty is None else float(penalty)
     if not (np.isfinite(eps) and eps > 0.0):
         raise ValueError(f"penalty must be positive, got {penalty}")
+    if adapt is not None and (int(adapt) != adapt or adapt < 0
+                              or (adapt > 0 and parametrisation != "spacing")):
+        raise ValueError(f"adapt must be a number of passes >= 0 (with the spacing "
+                         f"parametrisation), got {adapt}")
     path = Penalty(seed=PATH_PENALTY_STOMATOCYTE if branch == "stomatocyte" else PATH_PENALTY)
     if monitor_scale is None:
         monitor_scale = MONITOR_SCALE.get(branch, 0.0)
@@ -636,18 +682,16 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
                     break
     passes = 0
     if adapt is None:
-        adapt = ADAPT_PASSES if sol.converged and v < 1.0 and \
-            neck_radius(curve, sol.x) < ADAPT_NECK else 0
+        adapt = ADAPT_PASSES if sol.converged and v < 1.0 and parametrisation == "spacing" \
+            and neck_radius(curve, sol.x) < ADAPT_NECK else 0
     if sol.converged and adapt > 0:
         # the mesh carries the grading: plain arc-length node spacing on the adapted mesh
         final = Penalty(spacing=eps)
-        for _ in range(int(adapt)):
-            ca, xa = adapted_mesh(curve, sol.x, n)
-            sa = newton_kkt(ca, xa, c0, final, cl, mult0=sol.multipliers, tol=tol)
-            its += sa.iterations
-            if not (sa.converged and _is_branch(ca, sa.x, branch)):
-                break  # keep the last good shape (its mesh and its accuracy)
-            curve, sol, passes = ca, sa, passes + 1
+        ca, sa, passes, k = refine(curve, sol.x, c0, final, cl, sol.multipliers, branch, n,
+                                   jump_density, adapt, tol)
+        its += k
+        if passes:
+            curve, sol = ca, sa
     named = dict(zip(names, sol.multipliers))
     res = _result(branch, v, c0, curve, sol, named, t0, final, grading, its)
     res.adapt_passes = passes

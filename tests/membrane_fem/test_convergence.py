@@ -23,8 +23,9 @@ def test_prolate_error_against_elements():
 
 @pytest.mark.parametrize("case", STATIC_CASES[1:])
 def test_canonical_case_converges(case):
-    """Measured orders 32 -> 64 -> 128: oblate 5.7, 5.5; stomatocyte 6.1, 5.7; prolate c0=1 5.2,
-    5.1; oblate c0=-1 5.5, 5.3. At 128 elements every error is below 3e-9."""
+    """Measured orders 32 -> 64 -> 128: oblate 5.7, 5.5; stomatocyte (adapted mesh) 5.5, 5.5;
+    prolate c0=1 5.2, 5.1; oblate c0=-1 5.5, 5.3; pear 5.55, 5.05. At 128 elements every error
+    is below 3e-9 (stomatocyte 7.2e-11, pear 6.6e-11)."""
     rows = cv.error_table(*case, (32, 64, 128))
     e = [r["error"] for r in rows]
     assert all(r["converged"] for r in rows)
@@ -32,10 +33,36 @@ def test_canonical_case_converges(case):
     assert abs(e[-1]) < 3e-9
 
 
-def test_stomatocyte_reaches_1e_8_only_beyond_64_elements():
-    """Measured 1.1e-7 at 64, 1.1e-8 at 96, 2.1e-9 at 128."""
-    rows = cv.error_table("stomatocyte", 0.55, 0.0, (96,))
-    assert rows[0]["converged"] and abs(rows[0]["error"]) < 2e-8
+def test_adaptation_beats_the_uniform_mesh_on_the_stomatocyte():
+    """Measured e - e_ref adapted / uniform: 16: 9.5e-6 / 9.0e-5, 32: 1.4e-7 / 7.8e-6,
+    64: 3.2e-9 / 1.1e-7, 128: 7.2e-11 / 2.1e-9: 10x to 55x; 1e-8 is reached at 64 elements
+    adapted, beyond 96 uniform (1.13e-8 at 96)."""
+    adapted, uniform = cv.adaptation_study((16, 32, 64, 128))
+    for a, u in zip(adapted, uniform):
+        assert a["converged"] and u["converged"]
+        assert 0.0 < a["error"] < u["error"] / 8.0
+    assert adapted[2]["error"] < 1e-8 < uniform[2]["error"]
+
+
+def test_pear_error_against_elements():
+    """Measured 3.3e-6 (16), 1.0e-7 (32), 1.0e-8 (48), 2.2e-9 (64), 6.6e-11 (128): orders
+    4.4 .. 6.0 between neighbouring N; 1e-8 first met at 48 elements."""
+    rows = cv.error_table("pear", 0.8, 3.0, (16, 32, 48, 64, 128))
+    e = [r["error"] for r in rows]
+    assert all(r["converged"] for r in rows) and all(x > 0 for x in e)
+    assert np.all(cv.orders([16, 32, 48, 64, 128], e) > 4.0)
+    assert e[3] < 1e-8 and e[-1] < 2e-10
+
+
+def test_neck_monitor_grading_does_not_pay_in_the_fem():
+    """The spline solver's grading toward small r (continuation (0.2, 0.1) -> (0.3, 0.05) ->
+    (0.5, 0.05)) by remeshing: measured at 64 elements 1.1e-7 uniform, then 3.6e-7, 2.1e-7,
+    1.3e-7: no gain (it spends nodes on the poles, where r is small too, and on the neck itself,
+    while the error sits on the inner flank of the neck, r 0.1 .. 0.37)."""
+    tab = cv.neck_monitor_study(elements=(64,))
+    errs = tab[64]
+    assert len(errs) == 4 and np.all(np.isfinite(errs))
+    assert min(errs[1:]) > 0.8 * errs[0]
 
 
 def test_node_spacing_beats_the_seed_functional():
@@ -49,8 +76,9 @@ def test_node_spacing_beats_the_seed_functional():
 
 
 def test_grading_does_not_pay():
-    """Grading toward the poles or the equator changes the error by less than a factor 3 at 64
-    elements (measured: best grading gains at most 1.6x, for the stomatocyte with -0.3)."""
+    """Without adaptation, grading toward the poles or the equator changes the error by less than
+    a factor 3 at 64 elements (measured: best grading gains at most 1.6x, for the stomatocyte
+    with -0.3)."""
     n, tab = cv.grading_study(elements=(64,))
     for branch, v, c0 in STATIC_CASES:
         uniform = abs(tab[(branch, v, c0, 0.0)][0])
