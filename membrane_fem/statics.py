@@ -12,6 +12,13 @@ tests/membrane_fem/test_statics.py and the report): with A the error is ~h^4 and
 with the spacing functional it converges faster (~h^5) and does not depend on eps in [1e-2, 1]
 beyond 1e-12 at 64 elements.
 
+Narrow necks (the stomatocyte): after the solve on the uniform mesh, two passes of a posteriori
+mesh adaptation (:func:`adapted_mesh`: nodes equidistribute 1 + (lam |[k1]| / h^2)^(1/2), the
+jump of the meridional curvature at the nodes being the error indicator), each followed by
+Newton on the new mesh. Measured on the stomatocyte at v = 0.55: 64 elements give e to 3.2e-9
+(1.1e-7 on the uniform mesh). The spline solver's a priori grading toward small r does not pay
+here (convergence.neck_monitor_study).
+
 Reduced units: kappa = 1, S0 = 4 pi (R0 = 1), e = E / (8 pi), V0 = v 4 pi / 3.
 """
 from __future__ import annotations
@@ -557,7 +564,8 @@ class EquilibriumResult:
 
         u is the Hermite parameter, not arc length; with the default node-spacing functional
         the nodes are equidistributed in (curvature-weighted) arc length, so u is close to
-        normalised arc length only when monitor_scale = 0.
+        normalised arc length only when monitor_scale = 0, and after mesh adaptation
+        (adapt_passes > 0, node u_k at arc length u_k L).
         """
         return self.curve.sample(self.x, u)
 
