@@ -46,6 +46,22 @@ def main(argv=None):
                 for tol in (1e-6, 1e-10):
                     if r.converged and err < tol and (tol not in best or t < best[tol][0]):
                         best[tol] = (t, p, n, err)
+    # baseline in the same run: the seed's augmented-Lagrangian path at the same resolution
+    if args.branch in ("prolate", "oblate") and 1e-10 in best:
+        _, p, n, _ = best[1e-10]
+        with threadpool_limits(1, "blas"):
+            tn, ta = [], []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                rn = equilibrium(args.v, args.c0, args.branch, elements=n, degree=p)
+                tn.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                ra = equilibrium(args.v, args.c0, args.branch, elements=n, degree=p,
+                                 method="augmented-lagrangian")
+                ta.append(time.perf_counter() - t0)
+        print(f"baseline (seed's augmented Lagrangian, degree {p}, {n} elements): "
+              f"{np.median(ta):.3f} s, |de| = {abs(ra.energy - ref['energy']):.1e}; "
+              f"KKT Newton {np.median(tn):.3f} s: {np.median(ta) / np.median(tn):.1f}x faster")
     for tol, goal in ((1e-6, 0.3), (1e-10, 2.0)):
         if tol in best:
             t, p, n, err = best[tol]
