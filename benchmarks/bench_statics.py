@@ -53,7 +53,7 @@ def main(argv=None):
             tn, ta = [], []
             for _ in range(args.repeats):
                 t0 = time.perf_counter()
-                rn = equilibrium(args.v, args.c0, args.branch, elements=n, degree=p)
+                equilibrium(args.v, args.c0, args.branch, elements=n, degree=p)
                 tn.append(time.perf_counter() - t0)
                 t0 = time.perf_counter()
                 ra = equilibrium(args.v, args.c0, args.branch, elements=n, degree=p,

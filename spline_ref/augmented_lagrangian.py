@@ -41,7 +41,6 @@ def minimise(solver, x, constraints, lam=None, beta=1e-3, ctol=1e-9, outer=30, g
         return geom, val, d1
 
     def objective(x, lam_al):
-        cache = {}
 
         def fun(x):
             p = parts(x)
