@@ -2,24 +2,34 @@
 
 :class:`Integrator` holds the state (t, y, h, counters, status); each method is a subclass that
 implements one attempted step, ``_attempt(t, y, h) -> (accepted, t_new, y_new, h_next, msg)``.
-:func:`solve` picks the class by name, steps to the end and returns a :class:`Result`.
+Step-size control is one shared helper, :func:`step_factor`. :func:`solve` picks the class by
+name, steps to the end and returns a :class:`Result`; :meth:`Integrator.step` and
+:meth:`Integrator.extend` let a caller drive a run itself (spline_ref.relaxation does).
 Failures are data: ``status`` = 0 (reached the end), -1 (failed, ``message`` says why).
+Counters: nfev (f evaluations, including those of finite-difference Jacobians), njev
+(Jacobians), nsteps (accepted), nrejected. ``project(t, y)`` (optional) maps every accepted
+state, e.g. back onto constraints; methods that keep f(y) re-evaluate it afterwards.
 
-Methods (``h`` = step for the fixed-step ones, required):
+Methods (``h`` given: fixed steps h, for every method; no ``h``: adaptive, where available):
 
-* ``euler`` explicit Euler, order 1, fixed step;
-* ``rk4``   classical Runge-Kutta, order 4, fixed step;
-* ``rk45``  Dormand-Prince 5(4), adaptive: local error of the embedded 4th-order solution
-  against ``atol + rtol |y|`` in the RMS norm, step factor 0.9 err^(-1/5) in [0.2, 10];
-* ``bdf2``  two-step backward differentiation (order 2, A- and L-stable), fixed step, started by
-  one implicit Euler step; the implicit equations are solved by Newton's method with a
-  forward-difference Jacobian, kept while Newton converges and refreshed when it does not.
+* ``euler``     explicit Euler, order 1, fixed step only;
+* ``rk4``       classical Runge-Kutta, order 4, fixed step only;
+* ``rk23``      Bogacki-Shampine 3(2), FSAL;
+* ``rk45``      Dormand-Prince 5(4), FSAL;
+* ``cash-karp`` Cash-Karp 5(4);
+* ``dop853``    Dormand-Prince 8(5,3) (coefficients read from scipy, verified by the order test);
+* ``bdf2``      variable-step BDF2 (A- and L-stable) with Newton and a forward-difference
+  Jacobian; adaptive with a filtered local error estimate (see :class:`BDF2`).
+
+The explicit pairs propagate the higher-order solution; their local error is the difference to
+the embedded one, measured against ``atol + rtol max(|y|, |y_new|)`` in the RMS norm.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lu_factor, lu_solve
 
 EPS = np.finfo(float).eps
 
@@ -46,9 +56,13 @@ class Integrator:
     """Base class: state, counters, the step loop. Subclasses implement ``_attempt``."""
 
     order = 0
-    adaptive = False
+    #: the method has an error estimate and can choose its steps
+    can_adapt = False
+    #: the method keeps f(t, y) of the current state (set at the start and after a projection)
+    keeps_f = False
 
-    def __init__(self, fun, t0, y0, t_bound, h=None, rtol=1e-6, atol=1e-9, max_step=np.inf):
+    def __init__(self, fun, t0, y0, t_bound, h=None, rtol=1e-6, atol=1e-9, max_step=np.inf,
+                 adaptive=None, first_step=None, project=None):
         self.fun = fun
         self.t = float(t0)
         self.y = np.array(y0, dtype=float)
@@ -56,17 +70,35 @@ class Integrator:
         if not self.t_bound > self.t:
             raise ValueError(f"t_bound must exceed t0, got {t0} -> {t_bound}")
         self.rtol, self.atol, self.max_step = float(rtol), float(atol), float(max_step)
+        self.project = project
         self.nfev = self.njev = self.nsteps = self.nrejected = 0
         self.status, self.message = "running", ""
-        if self.adaptive:
+        self.adaptive = (h is None) if adaptive is None else bool(adaptive)
+        if self.adaptive and not self.can_adapt:
+            raise ValueError(f"method {self.name} has no error estimate: give a fixed step h")
+        if self.keeps_f or self.adaptive:
             self.f = self.eval(self.t, self.y)
-            self.h = initial_step(self.eval, self.t, self.y, self.f, self.order, rtol, atol) \
-                if h is None else float(h)
+        if self.adaptive:
+            self.h = float(first_step) if first_step is not None else initial_step(
+                self.eval, self.t, self.y, self.f, self.start_order, rtol, atol)
         else:
             if h is None or not h > 0:
                 raise ValueError(f"method {self.name} needs a fixed step h > 0")
             self.h = float(h)
         self.h = min(self.h, self.max_step)
+
+    @property
+    def start_order(self):
+        """Order of the first step (for the starting-step estimate)."""
+        return self.order
+
+    def extend(self, t_bound):
+        """Continue a finished run to a later t_bound, keeping the method's history."""
+        if not t_bound > self.t:
+            raise ValueError(f"t_bound must exceed t = {self.t}, got {t_bound}")
+        if self.status == "failed":
+            raise RuntimeError(f"integrator has failed: {self.message}")
+        self.t_bound, self.status, self.message = float(t_bound), "running", ""
 
     @property
     def name(self):
@@ -94,6 +126,10 @@ class Integrator:
                     return
                 self.t, self.y = t_new, y_new
                 self.nsteps += 1
+                if self.project is not None:
+                    self.y = np.asarray(self.project(self.t, y_new), dtype=float)
+                    if self.keeps_f or self.adaptive:
+                        self._after_projection()
                 if self.t >= self.t_bound - 10 * EPS * max(1.0, abs(self.t_bound)):
                     self.t = self.t_bound
                     self.status, self.message = "finished", "reached t_bound"
@@ -105,6 +141,28 @@ class Integrator:
 
     def _attempt(self, t, y, h):  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def _after_projection(self):
+        """The state was moved by ``project``: refresh what depends on it."""
+        self.f = self.eval(self.t, self.y)
+
+
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
+
+
+def step_factor(err, error_order, max_factor=MAX_FACTOR):
+    """Shared step-size control: (accepted, factor) for a scaled error norm ``err`` of an estimate
+    of order ``error_order`` (local error ~ h^(error_order + 1)). factor = 0.9 err^(-1/(q+1))
+    clipped to [0.2, max_factor], and at most 1 after a rejection (err > 1); a non-finite error
+    is a rejection with the smallest factor."""
+    if not np.isfinite(err):
+        return False, MIN_FACTOR
+    q = -1.0 / (error_order + 1)
+    if err <= 1.0:
+        if err == 0.0:
+            return True, max_factor
+        return True, float(min(max_factor, max(MIN_FACTOR, SAFETY * err**q)))
+    return False, float(min(1.0, max(MIN_FACTOR, SAFETY * err**q)))
 
 
 def rms_norm(x, scale):
@@ -142,39 +200,118 @@ class RK4(Integrator):
         return True, t + h, y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None, ""
 
 
-class RK45(Integrator):
-    """Dormand-Prince 5(4) with first-same-as-last; the 5th-order solution is propagated."""
+class EmbeddedRK(Integrator):
+    """Explicit embedded pair given by its tableau: stages ``K_s = f(t + C_s h, y + h A_s . K)``,
+    propagated solution ``y + h B . K`` (order ``order``), error estimate ``h E . K`` (the
+    difference to the embedded solution of order ``error_order``). ``fsal``: the last stage is
+    f(t + h, y_new) and is appended to K for E (one evaluation saved per step).
+    With ``adaptive=False`` (``h`` given to :func:`solve`) the pair takes fixed steps h and the
+    estimate is ignored (used by the order tests)."""
 
-    order = 5
-    adaptive = True
+    can_adapt = keeps_f = True
+    fsal = False
+    C = A = B = E = None
+    error_order = 0
+
+    def _stages(self, t, y, h):
+        K = np.empty((len(self.C) + (1 if self.fsal else 0), y.size))
+        K[0] = self.f
+        for s in range(1, len(self.C)):
+            K[s] = self.eval(t + self.C[s] * h, y + h * (self.A[s][:s] @ K[:s]))
+        y_new = y + h * (self.B @ K[:len(self.B)])
+        if self.fsal:
+            K[-1] = self.eval(t + h, y_new)
+        return K, y_new
+
+    def _error(self, K, h, scale):
+        return rms_norm(h * (self.E @ K[:len(self.E)]), scale)
+
+    def _attempt(self, t, y, h):
+        K, y_new = self._stages(t, y, h)
+        f_new = K[-1] if self.fsal else None
+        if not self.adaptive:
+            self.f = f_new if f_new is not None else self.eval(t + h, y_new)
+            return True, t + h, y_new, None, ""
+        scale = self.atol + self.rtol * np.maximum(np.abs(y), np.abs(y_new))
+        err = self._error(K, h, scale)
+        ok, factor = step_factor(err, self.error_order)
+        if ok:
+            self.f = f_new if f_new is not None else self.eval(t + h, y_new)
+            return True, t + h, y_new, h * factor, ""
+        return False, t, y, h * factor, ""
+
+
+def _rows(*rows):
+    """Lower-triangular tableau rows as arrays (row s has s entries)."""
+    return [np.array(r, dtype=float) for r in rows]
+
+
+class RK23(EmbeddedRK):
+    """Bogacki-Shampine 3(2) (Appl. Math. Lett. 2, 321 (1989)), FSAL, 3rd order propagated."""
+
+    order, error_order, fsal = 3, 2, True
+    C = np.array([0, 1 / 2, 3 / 4])
+    A = _rows([], [1 / 2], [0, 3 / 4])
+    B = np.array([2 / 9, 1 / 3, 4 / 9])
+    #: 3rd-order minus 2nd-order weights (7/24, 1/4, 1/3, 1/8) on the 4 stages (last: FSAL)
+    E = np.array([2 / 9 - 7 / 24, 1 / 3 - 1 / 4, 4 / 9 - 1 / 3, -1 / 8])
+
+
+class RK45(EmbeddedRK):
+    """Dormand-Prince 5(4) (J. Comput. Appl. Math. 6, 19 (1980)), FSAL, 5th order propagated."""
+
+    order, error_order, fsal = 5, 4, True
     C = np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1])
-    A = [np.array([]),
-         np.array([1 / 5]),
-         np.array([3 / 40, 9 / 40]),
-         np.array([44 / 45, -56 / 15, 32 / 9]),
-         np.array([19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]),
-         np.array([9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656])]
+    A = _rows([], [1 / 5], [3 / 40, 9 / 40], [44 / 45, -56 / 15, 32 / 9],
+              [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
+              [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656])
     B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
     #: 5th-order minus embedded 4th-order weights (7 stages, the last is f(t + h, y_new))
     E = np.array([35 / 384 - 5179 / 57600, 0, 500 / 1113 - 7571 / 16695, 125 / 192 - 393 / 640,
                   -2187 / 6784 + 92097 / 339200, 11 / 84 - 187 / 2100, -1 / 40])
 
-    def _attempt(self, t, y, h):
-        K = np.empty((7, y.size))
-        K[0] = self.f
-        for s in range(1, 6):
-            K[s] = self.eval(t + self.C[s] * h, y + h * (self.A[s] @ K[:s]))
-        y_new = y + h * (self.B @ K[:6])
-        K[6] = self.eval(t + h, y_new)
-        scale = self.atol + self.rtol * np.maximum(np.abs(y), np.abs(y_new))
-        err = rms_norm(h * (self.E @ K), scale)
-        if not np.isfinite(err):
-            return False, t, y, h * 0.2, ""
-        if err <= 1.0:
-            factor = 10.0 if err == 0 else min(10.0, 0.9 * err ** -0.2)
-            self.f = K[6]
-            return True, t + h, y_new, h * factor, ""
-        return False, t, y, h * max(0.2, 0.9 * err ** -0.2), ""
+
+class CashKarp(EmbeddedRK):
+    """Cash-Karp 5(4) (ACM TOMS 16, 201 (1990)), six stages, no FSAL, 5th order propagated."""
+
+    order, error_order = 5, 4
+    C = np.array([0, 1 / 5, 3 / 10, 3 / 5, 1, 7 / 8])
+    A = _rows([], [1 / 5], [3 / 40, 9 / 40], [3 / 10, -9 / 10, 6 / 5],
+              [-11 / 54, 5 / 2, -70 / 27, 35 / 27],
+              [1631 / 55296, 175 / 512, 575 / 13824, 44275 / 110592, 253 / 4096])
+    B = np.array([37 / 378, 0, 250 / 621, 125 / 594, 0, 512 / 1771])
+    E = B - np.array([2825 / 27648, 0, 18575 / 48384, 13525 / 55296, 277 / 14336, 1 / 4])
+
+
+class DOP853(EmbeddedRK):
+    """Dormand-Prince 8(5,3) (Hairer, Norsett & Wanner, Solving ODEs I, II.10), FSAL, 8th order.
+
+    The coefficients are not typed in: they are read from scipy's table of the same method
+    (``scipy.integrate._ivp.dop853_coefficients``) and verified here by the order test. Error
+    estimate (HNW II.10): err = err5^2 / sqrt(err5^2 + 0.01 err3^2) in the RMS norm, which is
+    O(h^8); err5 and err3 are the differences to embedded 5th- and 3rd-order solutions."""
+
+    order, error_order, fsal = 8, 7, True
+
+    @classmethod
+    def _load(cls):
+        if cls.C is None:
+            from scipy.integrate._ivp import dop853_coefficients as T
+
+            s = T.N_STAGES
+            cls.C = np.array(T.C[:s])
+            cls.A = [np.array(T.A[i, :i]) for i in range(s)]
+            cls.B = np.array(T.B)
+            cls.E5, cls.E3 = np.array(T.E5), np.array(T.E3)
+
+    def __init__(self, *args, **kwargs):
+        self._load()
+        super().__init__(*args, **kwargs)
+
+    def _error(self, K, h, scale):
+        e5 = rms_norm(h * (self.E5 @ K), scale) ** 2
+        e3 = rms_norm(h * (self.E3 @ K), scale) ** 2
+        return 0.0 if e5 == 0 else e5 / np.sqrt(e5 + 0.01 * e3)
 
 
 # ---------------------------------------------------------------------------- implicit method
@@ -192,37 +329,67 @@ def fd_jacobian(fun, t, y, f0):
 
 class BDF2(Integrator):
     """Variable-step BDF2: with w = h_k / h_{k-1},
-    y_{k+1} - (1+w)^2/(1+2w) y_k + w^2/(1+2w) y_{k-1} = h_k (1+w)/(1+2w) f(t_{k+1}, y_{k+1})
-    (w = 1: the usual 4/3, 1/3, 2/3). The first step is implicit Euler."""
+    y_{k+1} - (1+w)^2/(1+2w) y_k + w^2/(1+2w) y_{k-1} = c f(t_{k+1}, y_{k+1}),
+    c = h_k (1+w)/(1+2w) (w = 1: the usual 4/3, 1/3, 2/3). The first step is implicit Euler.
+    A- and L-stable; the implicit equations y - c f(y) = rhs are solved by Newton's method with a
+    forward-difference Jacobian, kept while Newton converges and refreshed when it does not.
+
+    Fixed step (``h`` given): as above with steps h. Adaptive (no ``h``): local error estimate
+    from the derivative of the interpolant. The quadratic q through (t_{k-1}, t_k, t_{k+1})
+    satisfies q'(t_{k+1}) = f_{k+1}; inserting the exact solution, the defect of the derivative
+    is y3 h_k (h_k + h_{k-1}) / 6 (y3 = third derivative), so the local error is
+    LTE = c h_k (h_k + h_{k-1}) y3 / 6 (w = 1: (2/9) h^3 y3, the textbook constant), with
+    y3 = 2 f[t_{k+1}, t_k, t_{k-1}] (divided difference of f; f_{k+1} = (y_{k+1} - rhs)/c from
+    the converged equation, free of the Jacobian's amplification of Newton noise). Implicit
+    Euler: LTE = h^2 y2 / 2 = (h/2)(f_{k+1} - f_k). Both estimates are filtered by (I - c J)^-1
+    (Shampine's device for stiff problems: the stiff components of the raw estimate are damped
+    as the method damps them). Step control: :func:`step_factor` with error order 2 (1 on the
+    Euler start), factors capped at 2 and w <= 2 (variable-step BDF2 is zero-stable for
+    w < 1 + sqrt 2). A Newton failure halves the step (adaptive) or stops the run (fixed step).
+    """
 
     order = 2
-    newton_tol = 1e-12
+    can_adapt = True
+    newton_tol = 1e-12      # fixed step: |dy|_max <= tol (1 + |y|_max)
+    newton_rtol = 1e-3      # adaptive: scaled RMS norm of the Newton update <= this
     newton_maxiter = 8
+    max_ratio = 2.0
 
     def __init__(self, *args, **kwargs):
+        self.y_prev = self.h_prev = self.J = None
+        self.f_cur = self.f_prev = None
         super().__init__(*args, **kwargs)
-        self.y_prev = None
-        self.h_prev = None
-        self.J = None
+        if self.adaptive:
+            self.f_cur = self.f
+
+    @property
+    def start_order(self):
+        return 1
 
     def _jacobian(self, t, y):
         self.njev += 1
         self.J = fd_jacobian(self.eval, t, y, self.eval(t, y))
 
-    def _newton(self, t_new, rhs, c, y_guess):
-        """Solve y - c f(t_new, y) = rhs by Newton with the stored Jacobian; (converged, y)."""
+    def _newton(self, t_new, rhs, c, y_guess, scale):
+        """Solve y - c f(t_new, y) = rhs by Newton with the stored Jacobian;
+        (converged, y, LU of I - c J)."""
         y = y_guess.copy()
-        M = np.eye(y.size) - c * self.J
+        lu = lu_factor(np.eye(y.size) - c * self.J)
         for _ in range(self.newton_maxiter):
-            dy = np.linalg.solve(M, rhs + c * self.eval(t_new, y) - y)
+            dy = lu_solve(lu, rhs + c * self.eval(t_new, y) - y)
             y = y + dy
             if not np.all(np.isfinite(y)):
                 break
-            if np.abs(dy).max() <= self.newton_tol * (1.0 + np.abs(y).max()):
-                return True, y
-        return False, y
+            if self.adaptive:
+                if rms_norm(dy, scale) <= self.newton_rtol:
+                    return True, y, lu
+            elif np.abs(dy).max() <= self.newton_tol * (1.0 + np.abs(y).max()):
+                return True, y, lu
+        return False, y, lu
 
     def _attempt(self, t, y, h):
+        if self.adaptive and self.h_prev is not None:
+            h = min(h, self.max_ratio * self.h_prev)
         if self.y_prev is None:  # implicit Euler start
             rhs, c, guess = y, h, y
         else:
@@ -231,30 +398,58 @@ class BDF2(Integrator):
             rhs = ((1 + w) ** 2 * y - w * w * self.y_prev) / d
             c = h * (1 + w) / d
             guess = y + w * (y - self.y_prev)
+        scale = self.atol + self.rtol * np.abs(y)
         if self.J is None:
             self._jacobian(t, y)
-        ok, y_new = self._newton(t + h, rhs, c, guess)
+        ok, y_new, lu = self._newton(t + h, rhs, c, guess, scale)
         if not ok:  # once more with a fresh Jacobian at the current point
             self._jacobian(t, y)
-            ok, y_new = self._newton(t + h, rhs, c, guess)
+            ok, y_new, lu = self._newton(t + h, rhs, c, guess, scale)
         if not ok:
+            if self.adaptive:
+                return False, t, y, 0.5 * h, ""
             return False, t, y, None, f"Newton did not converge at t = {t + h}"
+        if not self.adaptive:
+            self.y_prev, self.h_prev = y, h
+            return True, t + h, y_new, None, ""
+        f_new = (y_new - rhs) / c
+        if self.y_prev is None:
+            raw, q = 0.5 * h * (f_new - self.f_cur), 1
+        else:
+            dd = (f_new - self.f_cur) / h - (self.f_cur - self.f_prev) / self.h_prev
+            raw, q = c * h / 3.0 * dd, 2
+        err = rms_norm(lu_solve(lu, raw),
+                       self.atol + self.rtol * np.maximum(np.abs(y), np.abs(y_new)))
+        ok, factor = step_factor(err, q, max_factor=self.max_ratio)
+        if not ok:
+            return False, t, y, h * factor, ""
         self.y_prev, self.h_prev = y, h
-        return True, t + h, y_new, None, ""
+        self.f_prev, self.f_cur = self.f_cur, f_new
+        return True, t + h, y_new, h * factor, ""
+
+    def _after_projection(self):
+        """The error estimator's f history is kept (the projection moves y by about the local
+        error); only y itself enters the next step's formula."""
 
 
-METHODS = {"euler": Euler, "rk4": RK4, "rk45": RK45, "bdf2": BDF2}
+METHODS = {"euler": Euler, "rk4": RK4, "rk23": RK23, "rk45": RK45, "cash-karp": CashKarp,
+           "dop853": DOP853, "bdf2": BDF2}
 
 
 def solve(fun, t_span, y0, method: str = "rk45", h=None, rtol=1e-6, atol=1e-9,
-          max_step=np.inf, max_steps: int = 100_000, callback=None) -> Result:
-    """Integrate y' = fun(t, y) over t_span = (t0, t1); ``callback(t, y)`` after every step."""
+          max_step=np.inf, max_steps: int = 100_000, callback=None, adaptive=None,
+          first_step=None, project=None) -> Result:
+    """Integrate y' = fun(t, y) over t_span = (t0, t1); ``callback(t, y)`` after every step.
+
+    ``h`` given: fixed steps h (every method); else the adaptive methods choose their steps
+    (``first_step`` optional). ``project(t, y) -> y`` is applied after every accepted step."""
     try:
         cls = METHODS[method]
     except KeyError:
         raise ValueError(f"unknown method {method!r}: choose from {', '.join(METHODS)}") from None
     t0, t1 = t_span
-    solver = cls(fun, t0, y0, t1, h=h, rtol=rtol, atol=atol, max_step=max_step)
+    solver = cls(fun, t0, y0, t1, h=h, rtol=rtol, atol=atol, max_step=max_step,
+                 adaptive=adaptive, first_step=first_step, project=project)
     ts, ys = [solver.t], [solver.y.copy()]
     while solver.status == "running":
         if solver.nsteps >= max_steps:

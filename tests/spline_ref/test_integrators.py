@@ -106,4 +106,127 @@ def test_bad_input():
         solve(linear, (0.0, 1.0), Y0, method="rk4")
     with pytest.raises(ValueError, match="t_bound"):
         solve(linear, (1.0, 0.0), Y0, method="rk45")
-    assert set(METHODS) == {"euler", "rk4", "rk45", "bdf2"}
+    assert set(METHODS) == {"euler", "rk4", "rk23", "rk45", "cash-karp", "dop853", "bdf2"}
+
+
+# ----------------------------------------------------------------------- embedded pairs, BDF2
+def logistic(t, y):
+    return y * (1 - y)
+
+
+YL = np.array([0.1, 0.3, 0.7])
+
+
+def logistic_exact(t):
+    return 1 / (1 + (1 / YL - 1) * np.exp(-t))
+
+
+@pytest.mark.parametrize("method", ["rk23", "rk45", "cash-karp", "dop853"])
+def test_tableaux_are_consistent(method):
+    cls = METHODS[method]
+    if method == "dop853":
+        cls._load()
+    for s in range(1, len(cls.C)):
+        assert abs(cls.A[s][:s].sum() - cls.C[s]) < 1e-14
+    assert abs(cls.B.sum() - 1) < 1e-14
+
+
+@pytest.mark.parametrize("method,order,hs", [
+    ("rk23", 3, (0.1, 0.05, 0.025)),
+    ("rk45", 5, (0.2, 0.1, 0.05)),
+    ("cash-karp", 5, (0.2, 0.1, 0.05)),
+    ("dop853", 8, (0.5, 0.25, 0.125)),
+    ("bdf2", 2, (0.05, 0.025, 0.0125)),
+])
+def test_orders_on_a_nonlinear_ode(method, order, hs):
+    """Fixed steps on the logistic equation; measured orders rk23 3.04/3.02, rk45 5.47/4.92
+    (at h 0.2..0.05), cash-karp 5.6/5.2, dop853 8.1/7.7 (h 0.5..0.125), bdf2 1.97/1.99."""
+    errs = []
+    for h in hs:
+        res = solve(logistic, (0.0, 4.0), YL, method=method, h=h)
+        assert res.success and res.nrejected == 0
+        errs.append(np.abs(res.y[:, -1] - logistic_exact(4.0)).max())
+    measured = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(np.abs(measured - order) < 0.6), measured
+
+
+@pytest.mark.parametrize("method,order", [("rk23", 3), ("rk45", 5), ("cash-karp", 5),
+                                          ("dop853", 8), ("bdf2", 2)])
+def test_adaptive_error_control(method, order):
+    """Error falls with the tolerance and steps grow like tol^(-1/order): the fitted slope of
+    log(error) against log(steps) over tol = 1e-6 .. 1e-10 is -order (measured rk23 -3.0,
+    rk45 -5.3..-6.4, cash-karp -5.7..-6.2, bdf2 -2.0..-2.1, dop853 -6.7 over 1e-8..1e-10)."""
+    tols = (1e-8, 1e-10, 1e-12) if method == "dop853" else (1e-6, 1e-8, 1e-10)
+    steps, errs = [], []
+    for tol in tols:
+        res = solve(logistic, (0.0, 4.0), YL, method=method, rtol=tol, atol=tol)
+        assert res.success and res.t[-1] == 4.0 and res.message == "reached t_bound"
+        steps.append(res.nsteps)
+        errs.append(np.abs(res.y[:, -1] - logistic_exact(4.0)).max())
+    assert errs[1] < 0.1 * errs[0] and errs[2] < 0.1 * errs[1]
+    slope = np.polyfit(np.log(steps), np.log(errs), 1)[0]
+    assert abs(slope + order) < 0.3 * order + 0.5, (slope, steps, errs)
+
+
+def stiff_system():
+    """y' = -M (y - g(t)) + g'(t), M = Q diag(1, 1e3, 1e6) Q^T: y = g + e^{-Mt}(y0 - g(0))."""
+    Q = np.linalg.qr(np.random.default_rng(0).standard_normal((3, 3)))[0]
+    lam = np.array([1.0, 1e3, 1e6])
+    M = Q @ np.diag(lam) @ Q.T
+
+    def g(t):
+        return np.array([np.cos(t), np.sin(2 * t), 1 + t])
+
+    def dg(t):
+        return np.array([-np.sin(t), 2 * np.cos(2 * t), 1.0])
+
+    y0 = np.array([2.0, -1.0, 0.5])
+
+    def exact(t):
+        return g(t) + Q @ (np.exp(-lam * t) * (Q.T @ (y0 - g(0))))
+
+    return (lambda t, y: -M @ (y - g(t)) + dg(t)), y0, exact
+
+
+def test_adaptive_bdf2_on_a_stiff_system():
+    """Stiffness ratio 1e6: adaptive BDF2 follows the transient and then takes steps far beyond
+    the explicit stability limit (h lambda_max up to ~1e5), with the error set by rtol;
+    RK45 is held at h < 3.3e-6 by stability. Measured: bdf2 1080 steps (33 rejected, most in
+    the transient from h = 1.5e-10), max h = 0.079 (h lambda_max = 8e4), one Jacobian."""
+    fun, y0, exact = stiff_system()
+    res = solve(fun, (0.0, 10.0), y0, method="bdf2", rtol=1e-6, atol=1e-8)
+    assert res.success and res.njev >= 1
+    err = np.abs(res.y[:, -1] - exact(10.0)).max()
+    assert err < 1e-3
+    h = np.diff(res.t)
+    assert h.max() * 1e6 > 1e4 and res.nsteps < 2000  # rk45 would need ~ 3e6 steps
+    res8 = solve(fun, (0.0, 10.0), y0, method="bdf2", rtol=1e-8, atol=1e-10)
+    assert np.abs(res8.y[:, -1] - exact(10.0)).max() < 0.05 * err
+    rk = solve(fun, (0.0, 0.01), y0, method="rk45", rtol=1e-6, atol=1e-8)
+    assert rk.success and np.diff(rk.t).max() < 4e-6  # stability bound ~ 3.3 / lambda_max
+
+
+def test_projection_hook_and_extend():
+    """project() is applied after every accepted step; extend() continues with the history."""
+    calls = []
+
+    def project(t, y):
+        calls.append(t)
+        return y / np.linalg.norm(y)  # stay on the unit circle
+
+    rot = np.array([[0.0, -1.0], [1.0, 0.0]])
+    for method in ("rk45", "bdf2", "rk4"):
+        calls.clear()
+        kw = dict(h=0.01) if method == "rk4" else {}
+        res = solve(lambda t, y: rot @ y, (0.0, 1.0), np.array([1.0, 0.0]), method=method,
+                    project=project, **kw)
+        assert res.success and len(calls) == res.nsteps
+        assert np.allclose(np.linalg.norm(res.y, axis=0), 1.0, atol=1e-14)
+    integ = METHODS["bdf2"](lambda t, y: -y, 0.0, np.array([1.0]), 1.0)
+    while integ.status == "running":
+        integ.step()
+    n1 = integ.nsteps
+    integ.extend(2.0)
+    while integ.status == "running":
+        integ.step()
+    assert integ.t == 2.0 and integ.nsteps > n1 and abs(integ.y[0] - np.exp(-2)) < 1e-4
