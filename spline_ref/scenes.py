@@ -25,7 +25,7 @@ A scene file (issue 5, item 6; every table and key optional, defaults below)::
     elements = 48
     degree = 4                           # >= 3
     [integrator]
-    method = "bdf2"                      # euler | rk4 | rk23 | rk45 | cash-karp | bdf2 (see below)
+    method = "bdf2"                      # euler | rk4 | rk23 | rk45 | cash-karp | dop853 | bdf2
     rtol = 1e-6
     atol = 1e-9                          # absolute tolerance on reduced control points (extension)
     step = 0.0                           # seconds; the fixed step of euler / rk4 (extension)
@@ -52,7 +52,7 @@ SHAPES = ("sphere", "ellipsoid", "mode", "equilibrium")
 BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
 DISSIPATIONS = ("l2", "membrane", "stokes")
 #: integrator names a scene may ask for (see :mod:`spline_ref.integrators`)
-METHODS = ("euler", "rk4", "rk23", "rk45", "cash-karp", "bdf2")
+METHODS = ("euler", "rk4", "rk23", "rk45", "cash-karp", "dop853", "bdf2")
 FIXED_STEP = ("euler", "rk4")
 
 

@@ -114,3 +114,9 @@ def test_load_from_file(tmp_path):
     assert Sc.load(str(p)).name == "my-run"
     with pytest.raises(ValueError, match="neither a TOML file nor a shipped scene"):
         Sc.load("no-such-scene")
+
+
+def test_scene_methods_are_integrators():
+    from spline_ref.integrators import METHODS
+
+    assert set(Sc.METHODS) == set(METHODS)

@@ -1,0 +1,124 @@
+"""relaxation.run: a small P_2 mode under L2 flow decays at the linearised rate of
+dynamics.modes, the energy identity and the constraints hold along the run, scene files round
+trip through run() and the CLI."""
+import json
+
+import numpy as np
+import pytest
+
+from spline_ref import dynamics as Dy
+from spline_ref import relaxation as R
+from spline_ref import scenes as Sc
+from spline_ref.basis import SplineBasis
+
+MODE = """
+name = "mode-l2"
+[initial]
+shape = "mode"
+l = 2
+amplitude = 1e-2
+[physics]
+dissipation = ["l2"]
+constrain_volume = false
+c0 = 0.0
+[discretization]
+elements = 16
+degree = 5
+[integrator]
+method = "bdf2"
+rtol = 1e-8
+atol = 1e-11
+until = 3e-3
+[output]
+every = 1e-5
+"""
+
+
+@pytest.fixture(scope="module")
+def mode_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mode")
+    s = R.run(Sc.loads(MODE), out=out, quiet=True)
+    return s, np.load(out / "trajectory.npz"), out
+
+
+def test_small_mode_decays_at_the_linearised_rate(mode_run):
+    """L2, tau = mu_hat R0^4 / kappa = 1e-2 s, run to 0.3 tau (e - e_inf falls by e^-14).
+    gamma_2 (amplitude) from dynamics.modes at 16 elements: 24 (1 + 2e-8).
+    Measured relative errors of the rate (rtol, atol = 1e-8, 1e-11 | 1e-8, 1e-13 | 1e-10, 1e-13
+    | 1e-11, 1e-14): energy decay time, 1/(2 tau_E) on the window 1e-2..1e-6: -1.8e-4 | -2.6e-7
+    | 1.8e-5 | -3.5e-4 (RMS residual 3e-4 - 7e-4; the window's low end, 2e-10 in e, is at the
+    integration error: the energy fit is good to a few 1e-4, not better); amplitude a_2(t) from
+    the stored control points: 1.6e-4 | 1.6e-4 | 1.0e-4 | 1.1e-6 (converges with the tolerance).
+    """
+    s, d, _ = mode_run
+    gamma = Dy.modes(["l2"], elements=16, lmax=2)["rates"]["2"]
+    assert s["status"] == "finished" and s["time_unit_s"] == pytest.approx(1e-2)
+    assert s["relaxation_time"] == pytest.approx(s["relaxation_time_reduced"] * 1e-2)
+    rate = 1 / (2 * s["relaxation_time_reduced"])
+    assert abs(rate / gamma - 1) < 1e-3, rate
+    assert s["relaxation_fit"]["residual"] < 2e-3 and s["relaxation_fit"]["points"] >= 10
+    # the amplitude of P_2 from the stored shapes decays as exp(-gamma t)
+    basis = SplineBasis(16, 5)
+    t = d["times_reduced"]
+    a2 = np.array([Dy.legendre_amplitudes(basis, P, 2)[2] for P in d["P"]])
+    sel = (a2 < 1e-2 * a2[0]) & (a2 > 1e-5 * a2[0])  # linear regime, above the integration error
+    slope = np.polyfit(t[sel], np.log(a2[sel]), 1)[0]
+    assert abs(-slope / gamma - 1) < 5e-4, -slope
+
+
+def test_energy_identity_and_constraints_along_the_run(mode_run):
+    """Area restored to round-off after every step (measured 3e-16; drift before the projection
+    1e-13); energy identity e(t) - e(0) + q(t) = 0 with q the integrated dissipation, cumulative
+    relative to the energy drop: measured 2.0e-5 at rtol 1e-8 (1.2e-6 at rtol 1e-10, 2.6e-7 at
+    1e-11: BDF2's accumulated local error)."""
+    s, d, _ = mode_run
+    assert s["area_error"] < 1e-10 and np.abs(d["area_error"]).max() < 1e-10
+    assert s["max_drift_area"] < 1e-8 and d["drift_area"].size == s["steps"]
+    assert s["energy_identity_error_cumulative"] < 5e-5
+    e, q = d["e"], d["dissipated"]
+    assert np.all(np.diff(e) < 1e-15) and np.all(np.diff(q) >= 0)
+    assert np.all(d["W"] >= 0) and d["step_sizes_s"].size == s["steps"]
+    # without the volume constraint the volume changes: here at O(amplitude^2)
+    assert s["volume_error"] is None and abs(s["volume_change"]) < 1e-3
+
+
+def test_volume_constraint_is_restored(tmp_path):
+    text = MODE.replace("constrain_volume = false", "constrain_volume = true") \
+        .replace("until = 3e-3", "until = 2e-4").replace("amplitude = 1e-2", "amplitude = 5e-2")
+    s = R.run(Sc.loads(text), out=tmp_path, quiet=True)
+    assert s["status"] == "finished"
+    assert s["area_error"] < 1e-10 and s["volume_error"] < 1e-10 and s["max_drift_volume"] > 0
+
+
+def test_scene_file_round_trip_and_cli(tmp_path, capsys):
+    path = tmp_path / "tiny.toml"
+    path.write_text(MODE.replace('name = "mode-l2"\n', "").replace("until = 3e-3", "until = 2e-4")
+                    .replace("every = 1e-5", "every = 5e-5"))
+    s = R.run(str(path), out=tmp_path / "o", quiet=True)
+    assert s["scene"] == "tiny" and s["status"] == "finished" and s["outputs"] == 5
+    on_disk = json.loads((tmp_path / "o" / "summary.json").read_text())
+    for key in ("status", "final_energy", "relaxation_time", "steps", "rejected", "seconds",
+                "energy_identity_error", "area_error", "volume_error"):
+        assert key in on_disk
+    d = np.load(tmp_path / "o" / "trajectory.npz")
+    assert d["P"].shape == (5, 2 * SplineBasis(16, 5).n)
+    np.testing.assert_allclose(d["times_s"], [0, 5e-5, 1e-4, 1.5e-4, 2e-4], rtol=1e-12, atol=1e-18)
+    from verification.cli import main
+
+    assert main(["relax", str(path), "--solver", "spline", "--out", str(tmp_path / "c"),
+                 "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["status"] == "finished" and printed["steps"] == s["steps"]
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[physics]\ndissipation = ["stokes"]\n')
+    assert main(["relax", str(bad), "--solver", "spline"]) == 2
+    assert "stokes dissipation is not available yet" in capsys.readouterr().err
+
+
+def test_relaxation_fit_rule():
+    t = np.linspace(0, 20, 401)
+    e = 1 + 0.5 * np.exp(-t / 1.5)
+    fit = R.relaxation_fit(t, e)
+    assert fit["tau"] == pytest.approx(1.5, rel=1e-6) and fit["residual"] < 1e-6
+    assert fit["e_inf_rule"].startswith("Aitken")
+    assert R.relaxation_fit(t[:5], e[:5])["tau"] is None
