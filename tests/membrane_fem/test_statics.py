@@ -227,6 +227,8 @@ def test_result_interface_and_json():
     dict(reduced_volume=0.8, elements=2), dict(reduced_volume=0.8, branch="torus"),
     dict(reduced_volume=0.8, branch="pear", c0=0.0), dict(reduced_volume=1.0, branch="stomatocyte"),
     dict(reduced_volume=0.8, parametrisation="none"), dict(reduced_volume=0.8, penalty=-1.0),
+    dict(reduced_volume=0.8, adapt=-1), dict(reduced_volume=0.8, adapt=1.5),
+    dict(reduced_volume=0.8, adapt=1, parametrisation="seed"),
 ])
 def test_impossible_input_raises_value_error(kwargs):
     with pytest.raises(ValueError):
