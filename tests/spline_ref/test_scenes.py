@@ -120,3 +120,14 @@ def test_scene_methods_are_integrators():
     from spline_ref.integrators import METHODS
 
     assert set(Sc.METHODS) == set(METHODS)
+
+
+def test_shipped_scenes_load():
+    """One scene per case of the seed's results chapter that needs no bulk fluid."""
+    names = Sc.shipped()
+    assert {"oblate-l2", "oblate-membrane", "pear-l2", "pear-membrane", "pear-l2-free",
+            "pear-membrane-free", "stomatocyte-l2", "stomatocyte-membrane"} <= set(names)
+    for name in names:
+        s = Sc.load(name)
+        assert s.name == name and Sc.load(name + ".toml") == s
+        assert s.initial.shape == "equilibrium" and "stokes" not in s.physics.dissipation
