@@ -1,0 +1,419 @@
+"""Bulk fluid: the axisymmetric single-layer Stokes operator and the bulk damping matrix.
+
+Ring Green's function
+---------------------
+Equal viscosity ``mu_b`` inside and outside. A ring of force density ``f = f_r e_r + f_z e_z``
+(force per unit area of the surface) sits at ``x = (r, z)``; the velocity at the ring
+``x0 = (r0, z0)`` is (PHYSICS.md, "Bulk fluid")
+
+    u_alpha(x0) = -(1 / (8 pi mu_b)) ∫ M_{alpha beta}(x, x0) f_beta(x) dl(x),
+
+``dl = a du`` the meridian arc length, alpha the component of the velocity at x0, beta that of the
+force at x. ``f`` is the force exerted BY the fluid ON the membrane (the membrane pushes the fluid
+with ``q = -f``), so with ``q`` the formula reads ``u = S[q] = (1/(8 pi mu_b)) ∫ G q dS``, S positive.
+M is the 3D Stokeslet ``S_ij = delta_ij/|xh| + xh_i xh_j/|xh|^3`` (xh = x - x0) integrated over the
+azimuth of the source point, ``M_ab = r ∫_0^{2 pi} e_a(0) . S(xh(phi)) . e_b(phi) dphi``
+(Pozrikidis 1992, section 2.4, gives the same result in other notation). With phi = pi - 2t,
+|xh|^2 = P (1 - m sin^2 t), P = (r + r0)^2 + dz^2, dz = z - z0, m = 4 r r0 / P,
+d^2 = |x - x0|^2 = (r - r0)^2 + dz^2 = P (1 - m), K = K(m), E = E(m) (parameter m), and
+
+    Dm = (K - E)/m,   K1 = ((2 - m) K - 2 E)/m,        (series in m for m < M_SERIES)
+    M_rr = 4 r / sqrt(P) [2 K1 + (r - r0)^2 E / d^2 - 2 (r^2 + r0^2) Dm / P]
+    M_rz = 4 r dz / sqrt(P) [(r - r0) E / d^2 - 2 r  Dm / P]
+    M_zr = 4 r dz / sqrt(P) [(r - r0) E / d^2 + 2 r0 Dm / P]
+    M_zz = 4 r / sqrt(P) [K + dz^2 E / d^2].
+
+This form has no cancellation as m -> 1 (K from ``ellipkm1(d^2/P)``) nor as m -> 0 (the series);
+the axis r0 = 0 gives exactly M_rr = M_rz = 0, M_zr = 2 pi r^2 dz / d^3,
+M_zz = 2 pi r (1/d + dz^2/d^3), and r = 0 gives M = 0. Reciprocity: r0 M_ab(x, x0) = r M_ba(x0, x).
+Where the rings meet, M_rr, M_zz ~ -2 log|x - x0| and M_rz, M_zr ~ dz log|x - x0|.
+
+Singular quadrature
+-------------------
+The velocity is needed at target points u0 (Gauss points of the outer rule). Sources on spans at
+least two spans away from the target's span use an ``nfar``-point Gauss rule. The target's own
+span is split at u0 and, with the two neighbouring spans, integrated by a tanh-sinh
+(double-exponential) rule on each piece: it clusters nodes at the piece ends, so the logarithmic
+singularity at u0 (and its near presence at the neighbour spans' ends) costs only exponentially
+small error. The node layout is fixed in reference coordinates of a span, so every basis table is
+geometry independent and computed once per :class:`SingleLayer`.
+
+Matrices (traction space = the same B-splines as the velocity, both components; index layout
+``[r-component 0..n-1, z-component 0..n-1]`` as for control points):
+
+* ``A_{(a j), (b k)} = (1/(8 pi mu_b)) ∫ N_j(x0) ∫ M_ab(x, x0) N_k(x) dl(x) dS(x0)``, the Galerkin
+  single layer for ``q = sum_k Q_k N_k`` (symmetric positive definite up to quadrature error);
+* ``C_{(a i), (b k)} = delta_ab ∫ N_i N_k dS`` the coupling (mass) matrix;
+* the bulk damping ``D_st = C A^-1 C^T``: Galerkin ``C^T Pdot = A Q`` gives the traction on the
+  fluid, ``C Q = D_st Pdot`` its generalised force on the control points, and the power
+  ``∫ q . v dS = Pdot^T D_st Pdot`` is the dissipation ``2 mu_b ∫ D:D dV``, so
+  ``W = Pdot^T D_st Pdot / 2 = mu_b ∫ D:D dV`` (PHYSICS.md). The seed's A has the opposite sign
+  (it uses f, the fluid's force on the membrane); ours is positive.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from scipy.special import ellipe, ellipkm1
+
+from .basis import SplineBasis
+from .geometry import as_points
+
+TWO_PI = 2.0 * np.pi
+#: below this parameter m the combinations Dm and K1 are summed from their power series
+M_SERIES = 0.1
+_NSERIES = 20
+
+
+def _series_coefficients(nterms=_NSERIES):
+    """c_j = (1/2)_j / j!; Dm = (pi/2) sum c_j c_{j+1} m^j, K1 = (pi/2) sum c_j^2 j/(j+1) m^j."""
+    j = np.arange(nterms + 1, dtype=float)
+    c = np.cumprod(np.concatenate([[1.0], (j[:-1] + 0.5) / (j[:-1] + 1.0)]))
+    dm = 0.5 * np.pi * c[:-1] * c[1:]
+    k1 = 0.5 * np.pi * c[:-1] ** 2 * j[:-1] / (j[:-1] + 1.0)
+    return dm, k1
+
+
+_DM_SERIES, _K1_SERIES = _series_coefficients()
+
+
+def _horner(coef, m):
+    out = np.zeros_like(m)
+    for c in coef[::-1]:
+        out = out * m + c
+    return out
+
+
+def elliptic_combinations(m, p):
+    """K(m), E(m), Dm = (K - E)/m, K1 = ((2 - m) K - 2 E)/m for parameters m and p = 1 - m
+    (both given, so that neither is formed by cancellation). Arrays of one shape."""
+    K = ellipkm1(p)
+    E = ellipe(m)
+    small = m < M_SERIES
+    Dm = np.empty_like(m)
+    K1 = np.empty_like(m)
+    ms = m[small]
+    Dm[small] = _horner(_DM_SERIES, ms)
+    K1[small] = _horner(_K1_SERIES, ms)
+    big = ~small
+    mb, Kb, Eb = m[big], K[big], E[big]
+    Dm[big] = (Kb - Eb) / mb
+    K1[big] = ((2.0 - mb) * Kb - 2.0 * Eb) / mb
+    return K, E, Dm, K1
+
+
+def ring_kernel(r, z, r0, z0) -> np.ndarray:
+    """Axisymmetric Stokeslet M(x, x0) (module docstring), shape broadcast(...) + (2, 2).
+
+    ``r, z``: source ring; ``r0, z0``: target ring (any broadcastable shapes, r, r0 >= 0).
+    Coincident rings (the integrable singular point itself) return 0. ``out[..., a, b]``: velocity component a at x0, force component b at x
+    (0 = r, 1 = z). Units: length (M ~ r / distance).
+    """
+    r, z, r0, z0 = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (r, z, r0, z0)))
+    dz = z - z0
+    dr = r - r0
+    dz2 = dz * dz
+    d2 = dr * dr + dz2
+    P = (r + r0) ** 2 + dz2
+    same = d2 == 0.0
+    if same.any():
+        d2 = np.where(same, 1.0, d2)
+    iP = 1.0 / P
+    m = np.minimum(4.0 * r * r0 * iP, 1.0)  # rounding can push m above 1 next to the singularity
+    K, E, Dm, K1 = elliptic_combinations(m, d2 * iP)
+    Ed = E / d2
+    c = 4.0 * r * np.sqrt(iP)
+    DmP = 2.0 * Dm * iP
+    out = np.empty(r.shape + (2, 2))
+    out[..., 0, 0] = c * (2.0 * K1 + dr * dr * Ed - (r * r + r0 * r0) * DmP)
+    cz = c * dz
+    out[..., 0, 1] = cz * (dr * Ed - r * DmP)
+    out[..., 1, 0] = cz * (dr * Ed + r0 * DmP)
+    out[..., 1, 1] = c * (K + dz2 * Ed)
+    out[same] = 0.0
+    return out
+
+
+# ------------------------------------------------------------------------------ quadrature rules
+def tanh_sinh(step: float = 1.0 / 6.0, span: float = 3.0):
+    """Tanh-sinh rule on (0, 1): nodes t, 1 - t (both without cancellation) and weights, (k,).
+
+    t = 1 / (1 + exp(-pi sinh(s))), s = j step for |s| <= span; the weights are step dt/ds.
+    Integrable endpoint singularities (here log) converge exponentially in 1/step.
+    """
+    s = step * np.arange(-int(np.floor(span / step)), int(np.floor(span / step)) + 1)
+    e = np.exp(-np.pi * np.sinh(s))
+    t = 1.0 / (1.0 + e)
+    tc = e / (1.0 + e)
+    w = step * np.pi * np.cosh(s) * t * tc
+    return t, tc, w
+
+
+def gauss01(n: int):
+    """Gauss-Legendre nodes and weights on [0, 1], (n,)."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+def curve_from_spline(basis: SplineBasis, P):
+    """``curve(u) -> (r, z, r', z')`` of the spline with control points P (any array of u)."""
+    P = as_points(P, basis.n)
+
+    def curve(u):
+        u = np.asarray(u, dtype=float)
+        B = basis.evaluate(u.ravel(), 1)
+        r, r1 = (B[d] @ P[0] for d in (0, 1))
+        z, z1 = (B[d] @ P[1] for d in (0, 1))
+        return tuple(v.reshape(u.shape) for v in (r, z, r1, z1))
+
+    return curve
+
+
+# ------------------------------------------------------------------------------ the operator
+@dataclass(frozen=True)
+class SingleLayer:
+    """Galerkin single layer on the B-spline space of ``basis`` (module docstring).
+
+    ``nouter`` Gauss points per span for the outer (target) integral (default degree + 3),
+    ``nfar`` Gauss points per span for sources two or more spans away, ``ts_step``/``ts_span``
+    the tanh-sinh rule on the singular and neighbouring pieces. All tables below are geometry
+    independent and cached; :meth:`matrix` then costs kernel evaluations and small contractions.
+    """
+
+    basis: SplineBasis
+    nouter: int | None = None
+    nfar: int = 8
+    ts_step: float = 1.0 / 6.0
+    ts_span: float = 3.0
+
+    def __post_init__(self):
+        if self.nouter is None:
+            object.__setattr__(self, "nouter", self.basis.degree + 3)
+        if self.basis.elements < 3:
+            raise ValueError(f"the single layer needs at least 3 elements, got {self.basis.elements}")
+
+    # ------------------------------------------------------------------ layout
+    @property
+    def h(self) -> float:
+        return 1.0 / self.basis.elements
+
+    @cached_property
+    def _outer(self):
+        return gauss01(self.nouter)
+
+    @cached_property
+    def _far(self):
+        return gauss01(self.nfar)
+
+    @cached_property
+    def u0(self) -> np.ndarray:
+        """(elements, nouter) target parameters."""
+        xi = self._outer[0]
+        return (np.arange(self.basis.elements)[:, None] + xi[None, :]) * self.h
+
+    @cached_property
+    def w0(self) -> np.ndarray:
+        """(nouter,) outer weights in u."""
+        return self._outer[1] * self.h
+
+    @cached_property
+    def _near_layout(self):
+        """Near nodes of every target: (offset span (Nn,), reference coords (nouter, Nn),
+        weights in u (nouter, Nn), distance to u0 in u (nouter, Nn))."""
+        t, tc, w = tanh_sinh(self.ts_step, self.ts_span)
+        xi = self._outer[0]
+        k = t.size
+        ref, wt, dist = [], [], []
+        for x in xi:
+            # own span: [0, x] (singular end x) and [x, 1] (singular end x)
+            ref.append(np.concatenate([x * tc, x + (1.0 - x) * t, tc, t]))
+            dist.append(np.concatenate([x * t, (1.0 - x) * t, x + t, (1.0 - x) + t]))
+            wt.append(np.concatenate([x * w, (1.0 - x) * w, w, w]))
+        # left neighbour: nodes tc in span e-1 (near its right end); right: t in span e+1
+        off = np.concatenate([np.zeros(2 * k, int), -np.ones(k, int), np.ones(k, int)])
+        h = self.h
+        return off, np.array(ref), np.array(wt) * h, np.array(dist) * h
+
+    @cached_property
+    def _tables(self):
+        """Local basis values and first derivatives, each (2, elements, ..., degree+1), at the
+        targets, the far nodes and the near nodes (indexed by the node's own span)."""
+        b = self.basis
+        E, p = b.elements, b.degree
+        off, ref, _, _ = self._near_layout
+
+        def local(span, refs):
+            u = (span + refs) * self.h
+            full = b.evaluate(u.ravel(), 1)  # (2, npts, n)
+            cols = (span + np.arange(p + 1)).clip(0, b.n - 1)
+            return full[:, :, cols].reshape(2, *refs.shape, p + 1)
+
+        tgt = np.stack([local(e, self._outer[0]) for e in range(E)], axis=1)
+        far = np.stack([local(e, self._far[0]) for e in range(E)], axis=1)
+        near = np.zeros((2, E, self.nouter, off.size, p + 1))
+        for e in range(E):
+            for o in (-1, 0, 1):
+                s = e + o
+                if 0 <= s < E:
+                    idx = np.nonzero(off == o)[0]
+                    view = near[:, e]
+                    view[:, :, idx, :] = local(s, ref[:, idx])
+        span = np.clip(np.arange(E)[:, None] + off[None, :], 0, E - 1)  # (E, Nn)
+        valid = (np.arange(E)[:, None] + off[None, :] >= 0) & (np.arange(E)[:, None] + off[None, :] < E)
+        return tgt, far, near, span, valid
+
+    @cached_property
+    def _far_mask(self):
+        """(E, E) True where source span s is two or more spans from target span e."""
+        e = np.arange(self.basis.elements)
+        return np.abs(e[:, None] - e[None, :]) >= 2
+
+    # ---------------------------------------------------------------- geometry
+    def _geometry(self, P=None, curve=None):
+        """(r, z, a) at targets (E, nq), far nodes (E, nf) and near nodes (E, nq, Nn)."""
+        if curve is not None:
+            off, ref, _, _ = self._near_layout
+            E = self.basis.elements
+            uf = (np.arange(E)[:, None] + self._far[0][None, :]) * self.h
+            span = np.arange(E)[:, None, None] + off[None, None, :]
+            un = np.clip((span + ref[None, :, :]) * self.h, 0.0, 1.0)  # invalid spans: weight 0
+            out = []
+            for u in (self.u0, uf, un):
+                r, z, r1, z1 = curve(u)
+                out.append((r, z, np.hypot(r1, z1)))
+            return out
+        Pp = as_points(P, self.basis.n)
+        tgt, far, near, span, _ = self._tables
+        conn = self.basis.conn
+        out = []
+        loc = Pp[:, conn]  # (2, E, p+1)
+        for tab in (tgt, far):
+            v = np.einsum("deqj,cej->cdeq", tab, loc)
+            out.append((v[0, 0], v[1, 0], np.hypot(v[0, 1], v[1, 1])))
+        locn = Pp[:, conn[span]]  # (2, E, Nn, p+1)
+        v = np.einsum("deqkj,cekj->cdeqk", near, locn)
+        out.append((v[0, 0], v[1, 0], np.hypot(v[0, 1], v[1, 1])))
+        return out
+
+    # ------------------------------------------------------------------ kernels
+    def _kernels(self, geo):
+        """Weighted kernels: far (E, nq, E, nf, 2, 2) masked, near (E, nq, Nn, 2, 2); the source
+        weights w dl (= w a) are included."""
+        (r0, z0, _), (rf, zf, af), (rn, zn, an) = geo
+        _, _, wn, _ = self._near_layout
+        _, _, _, _, valid = self._tables
+        Mf = ring_kernel(rf[None, None], zf[None, None], r0[:, :, None, None], z0[:, :, None, None])
+        wf = self._far[1] * self.h * af  # (E, nf)
+        Mf *= (wf[None, None] * self._far_mask[:, None, :, None])[..., None, None]
+        Mn = ring_kernel(rn, zn, r0[:, :, None], z0[:, :, None])
+        wnear = wn[None] * an * valid[:, None, :]
+        Mn *= wnear[..., None, None]
+        return Mf, Mn
+
+    # --------------------------------------------------------------- operators
+    def velocity(self, density, P=None, curve=None, mu_b: float = 1.0) -> np.ndarray:
+        """(2, E, nouter) velocity S[q] at the targets for a traction on the fluid given as a
+        function ``density(u) -> (q_r, q_z)`` of the parameter (any smooth function)."""
+        geo = self._geometry(P, curve)
+        Mf, Mn = self._kernels(geo)
+        off, ref, _, _ = self._near_layout
+        E = self.basis.elements
+        uf = (np.arange(E)[:, None] + self._far[0][None, :]) * self.h
+        un = (np.arange(E)[:, None, None] + off[None, None, :] + ref[None]) * self.h
+        qf = np.asarray(density(uf))
+        qn = np.asarray(density(un))
+        u = np.einsum("eqfnab,bfn->aeq", Mf, qf) + np.einsum("eqkab,beqk->aeq", Mn, qn)
+        return u / (8.0 * np.pi * mu_b)
+
+    def matrix(self, P=None, curve=None, mu_b: float = 1.0) -> np.ndarray:
+        """(2n, 2n) Galerkin single layer A (module docstring); not symmetrised."""
+        b = self.basis
+        E, p, n = b.elements, b.degree, b.n
+        geo = self._geometry(P, curve)
+        Mf, Mn = self._kernels(geo)
+        tgt, far, near, span, _ = self._tables
+        r0, _, a0 = geo[0]
+        W0 = TWO_PI * r0 * a0 * self.w0[None, :]  # (E, nq)
+        T0 = tgt[0] * W0[..., None]  # (E, nq, p+1)
+        # far: sum over target points q and source points f
+        Y = np.einsum("eqj,eqsfab->ejabsf", T0, Mf, optimize=True)
+        Zf = np.einsum("ejabsf,sfk->ejabsk", Y, far[0], optimize=True)  # (E,p+1,2,2,E,p+1)
+        # near: per offset group
+        off = self._near_layout[0]
+        Zn = np.stack([np.einsum("eqj,eqkab,eqkl->ejabl", T0, Mn[:, :, off == o], near[0][:, :, off == o],
+                                 optimize=True) for o in (-1, 0, 1)], axis=4)  # (E,p+1,2,2,3,p+1)
+        conn = b.conn
+        ab = np.arange(2)
+        rows = ab[None, None, :, None, None, None] * n + conn[:, :, None, None, None, None]
+        cols_f = ab[None, None, None, :, None, None] * n + conn[None, None, None, None, :, :]
+        sp = np.clip(np.arange(E)[:, None] + np.array([-1, 0, 1])[None, :], 0, E - 1)  # (E, 3)
+        cols_n = ab[None, None, None, :, None, None] * n + (sp[:, None, None, None, :, None]
+                                                            + np.arange(p + 1)[None, None, None, None, None, :])
+        idx = [(np.broadcast_to(rows, Z.shape) * (2 * n) + np.broadcast_to(c, Z.shape)).ravel()
+               for Z, c in ((Zf, cols_f), (Zn, cols_n))]
+        Ad = np.bincount(np.concatenate(idx), np.concatenate([Zf.ravel(), Zn.ravel()]),
+                         minlength=4 * n * n)
+        return Ad.reshape(2 * n, 2 * n) / (8.0 * np.pi * mu_b)
+
+    def coupling(self, P=None, curve=None) -> np.ndarray:
+        """(2n, 2n) coupling C = blockdiag(∫ N_i N_k dS, same) with the outer rule."""
+        b = self.basis
+        n = b.n
+        r0, _, a0 = self._geometry(P, curve)[0]
+        T = self._tables[0][0]
+        W0 = TWO_PI * r0 * a0 * self.w0[None, :]
+        loc = np.einsum("eqj,eq,eqk->ejk", T, W0, T)
+        Mm = np.zeros((n, n))
+        conn = b.conn
+        np.add.at(Mm, (conn[:, :, None], conn[:, None, :]), loc)
+        C = np.zeros((2 * n, 2 * n))
+        C[:n, :n] = Mm
+        C[n:, n:] = Mm
+        return C
+
+
+# ------------------------------------------------------------------------------ the sphere
+def sphere_block(l: int, a: float = 1.0, mu_b: float = 1.0) -> np.ndarray:
+    """(2, 2) single layer S (u = S[q], q the force density on the fluid) of a sphere of radius a
+    on the axisymmetric vector harmonics of degree l >= 1: a density
+    ``q = q_n P_l(cos th) e_r + q_t dP_l(cos th)/dth e_th`` (e_r outward, th the polar angle) gives
+    the velocity ``u = u_n P_l e_r + u_t dP_l/dth e_th`` with (u_n, u_t) = block @ (q_n, q_t).
+
+    Derived here from Lamb's general solution (Happel & Brenner, "Low Reynolds number
+    hydrodynamics", 1965, section 3.2): for the boundary velocity (u_n, u_t) the interior
+    solution uses the solid harmonics Phi = F r^l Y, p = P r^l Y and the exterior one the degree
+    n = -(l+1); the traction t = -p e_r + mu [2 U_r' Y e_r + (U_r + r U_t' - U_t)/r grad_s Y] of
+    each side follows from x.sigma = -x p + mu (grad(x.u) + r du/dr - u), and the single layer's
+    density is the traction jump q = t_in - t_out. The block is the inverse of that map, exact
+    rational numbers in l (Fraction arithmetic), times a / mu_b. l = 1: the translation
+    e_z = P_1 e_r + dP_1/dth e_th has u = (2 a / (3 mu_b)) q.
+    """
+    from fractions import Fraction as Fr
+
+    if l < 1:
+        raise ValueError(f"need l >= 1 (l = 0, the normal density, is the null space), got {l}")
+
+    def side(nn):
+        # (U_r, U_t) at r = 1 and (t_r, t_t) as linear maps of the coefficients (F, P)
+        c1 = Fr(nn + 3, 2 * (nn + 1) * (2 * nn + 3))
+        c2 = Fr(nn, (nn + 1) * (2 * nn + 3))
+        vel = [[Fr(nn), c1 * nn - c2], [Fr(1), c1]]
+        trac = [[Fr(2 * nn * (nn - 1)), -1 + 2 * (nn + 1) * (c1 * nn - c2)],
+                [Fr(2 * (nn - 1)), 2 * nn * c1 - c2]]
+        return vel, trac
+
+    def inv(M):
+        det = M[0][0] * M[1][1] - M[0][1] * M[1][0]
+        return [[M[1][1] / det, -M[0][1] / det], [-M[1][0] / det, M[0][0] / det]]
+
+    def mul(X, Y):
+        return [[sum(X[i][k] * Y[k][j] for k in range(2)) for j in range(2)] for i in range(2)]
+
+    vi, ti = side(l)
+    vo, to = side(-(l + 1))
+    Tin, Tout = mul(ti, inv(vi)), mul(to, inv(vo))  # traction per boundary velocity
+    jump = [[Tin[i][j] - Tout[i][j] for j in range(2)] for i in range(2)]
+    S = inv(jump)
+    return np.array([[float(S[i][j]) for j in range(2)] for i in range(2)]) * (a / mu_b)
