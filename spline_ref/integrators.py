@@ -19,7 +19,9 @@ Methods (``h`` given: fixed steps h, for every method; no ``h``: adaptive, where
 * ``cash-karp`` Cash-Karp 5(4);
 * ``dop853``    Dormand-Prince 8(5,3) (coefficients read from scipy, verified by the order test);
 * ``bdf2``      variable-step BDF2 (A- and L-stable) with Newton and a forward-difference
-  Jacobian; adaptive with a filtered local error estimate (see :class:`BDF2`).
+  Jacobian; adaptive with a filtered local error estimate (see :class:`BDF2`);
+* ``radau``     Radau IIA, 3 stages, order 5 (A- and L-stable), simplified Newton with a
+  forward-difference Jacobian, embedded 3rd-order error estimate (see :class:`Radau`).
 
 The explicit pairs propagate the higher-order solution; their local error is the difference to
 the embedded one, measured against ``atol + rtol max(|y|, |y_new|)`` in the RMS norm.
@@ -432,8 +434,96 @@ class BDF2(Integrator):
         error); only y itself enters the next step's formula."""
 
 
+S6 = np.sqrt(6.0)
+
+
+class Radau(Integrator):
+    """Radau IIA, three stages, order 5, stiffly accurate, A- and L-stable; adaptive.
+
+    Stages Z_i = Y_i - y solve Z = h (A (x) I) F(y + Z) (F: f at the nodes c = ((4 - sqrt 6)/10,
+    (4 + sqrt 6)/10, 1)); y_new = y + Z_3. Simplified Newton on the 3n stage equations with the
+    matrix I - h A (x) J (J: forward-difference Jacobian, kept while Newton converges; the dense
+    3n system is factorised directly, without the complex eigen-transformation of Hairer's
+    RADAU5 - our systems are small). Error estimate (Hairer & Wanner, Solving ODEs II, IV.8):
+    err = (I - h g J)^-1 [g h f(y) + g (e . Z)], e = (-13 - 7 sqrt 6, -13 + 7 sqrt 6, -1)/3,
+    g = 1 / (3 + 3^(2/3) - 3^(1/3)) the real eigenvalue of A; the embedded solution is of order
+    3 (local error ~ h^4, checked in the tests), step control by :func:`step_factor`.
+    """
+
+    order = 5
+    can_adapt = True
+    keeps_f = True
+    C = np.array([(4 - S6) / 10, (4 + S6) / 10, 1.0])
+    A = np.array([[(88 - 7 * S6) / 360, (296 - 169 * S6) / 1800, (-2 + 3 * S6) / 225],
+                  [(296 + 169 * S6) / 1800, (88 + 7 * S6) / 360, (-2 - 3 * S6) / 225],
+                  [(16 - S6) / 36, (16 + S6) / 36, 1 / 9]])
+    G = 1.0 / (3 + 3 ** (2 / 3) - 3 ** (1 / 3))
+    E = np.array([-13 - 7 * S6, -13 + 7 * S6, -1.0]) / 3
+    newton_rtol = 1e-3
+    newton_maxiter = 10
+    max_ratio = 5.0
+
+    def __init__(self, *args, **kwargs):
+        self.J = None
+        super().__init__(*args, **kwargs)
+
+    @property
+    def start_order(self):
+        return 3
+
+    def _jacobian(self, t, y):
+        self.njev += 1
+        self.J = fd_jacobian(self.eval, t, y, self.f)
+
+    def _newton(self, t, y, h, scale):
+        n = y.size
+        lu = lu_factor(np.eye(3 * n) - h * np.kron(self.A, self.J))
+        Z = np.zeros((3, n))
+        for _ in range(self.newton_maxiter):
+            Fz = np.array([self.eval(t + c * h, y + z) for c, z in zip(self.C, Z)])
+            res = h * (self.A @ Fz) - Z
+            dZ = lu_solve(lu, res.ravel()).reshape(3, n)
+            Z = Z + dZ
+            if not np.all(np.isfinite(Z)):
+                break
+            if self.adaptive:
+                if rms_norm(dZ, scale) <= self.newton_rtol:
+                    return True, Z
+            elif np.abs(dZ).max() <= 1e-13 * (1.0 + np.abs(y).max()):
+                return True, Z
+        return False, Z
+
+    def _attempt(self, t, y, h):
+        scale = self.atol + self.rtol * np.abs(y)
+        if self.J is None:
+            self._jacobian(t, y)
+        ok, Z = self._newton(t, y, h, scale)
+        fresh = False
+        if not ok and self.njev and not getattr(self, "_fresh", False):
+            self._jacobian(t, y)
+            fresh = True
+            ok, Z = self._newton(t, y, h, scale)
+        self._fresh = fresh
+        if not ok:
+            if not self.adaptive:
+                return False, t, y, None, f"Newton did not converge at t = {t + h}"
+            return False, t, y, 0.5 * h, ""
+        y_new = y + Z[2]
+        if not self.adaptive:
+            self.f = self.eval(t + h, y_new)
+            return True, t + h, y_new, None, ""
+        M = lu_factor(np.eye(y.size) - h * self.G * self.J)
+        err_vec = lu_solve(M, self.G * (h * self.f + self.E @ Z))
+        err = rms_norm(err_vec, self.atol + self.rtol * np.maximum(np.abs(y), np.abs(y_new)))
+        ok, factor = step_factor(err, 3, max_factor=self.max_ratio)
+        if not ok:
+            return False, t, y, h * factor, ""
+        self.f = self.eval(t + h, y_new)
+        return True, t + h, y_new, h * factor, ""
+
+
 METHODS = {"euler": Euler, "rk4": RK4, "rk23": RK23, "rk45": RK45, "cash-karp": CashKarp,
-           "dop853": DOP853, "bdf2": BDF2}
+           "dop853": DOP853, "bdf2": BDF2, "radau": Radau}
 
 
 def solve(fun, t_span, y0, method: str = "rk45", h=None, rtol=1e-6, atol=1e-9,

@@ -25,7 +25,7 @@ A scene file (issue 5, item 6; every table and key optional, defaults below)::
     elements = 48
     degree = 4                           # >= 3
     [integrator]
-    method = "bdf2"                      # euler | rk4 | rk23 | rk45 | cash-karp | dop853 | bdf2
+    method = "bdf2"                      # euler|rk4|rk23|rk45|cash-karp|dop853|bdf2|radau
     rtol = 1e-6
     atol = 1e-9                          # absolute tolerance on reduced control points (extension)
     step = 0.0                           # seconds; the fixed step of euler / rk4 (extension)
@@ -35,8 +35,8 @@ A scene file (issue 5, item 6; every table and key optional, defaults below)::
     [output]
     every = 0.01                         # seconds of simulated time
 
-The issue's example names ``method = "radau"``; spline_ref has no Radau method, so the default
-here is ``bdf2`` (variable step, error controlled) and ``radau`` is rejected with a message.
+The default method is ``bdf2``; ``radau`` (Radau IIA, order 5) is usually cheaper at tight
+tolerances.
 Unknown keys and wrong types raise ValueError naming the key, e.g.
 ``scene key [material] kapa is unknown``, ``[material] kappa must be a positive number, got -1``.
 Integers are accepted where a float is expected; booleans are never numbers.
@@ -52,7 +52,7 @@ SHAPES = ("sphere", "ellipsoid", "mode", "equilibrium")
 BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
 DISSIPATIONS = ("l2", "membrane", "stokes")
 #: integrator names a scene may ask for (see :mod:`spline_ref.integrators`)
-METHODS = ("euler", "rk4", "rk23", "rk45", "cash-karp", "dop853", "bdf2")
+METHODS = ("euler", "rk4", "rk23", "rk45", "cash-karp", "dop853", "bdf2", "radau")
 FIXED_STEP = ("euler", "rk4")
 
 
@@ -250,9 +250,6 @@ def _integrator(t) -> IntegratorSpec:
                                "max_steps"))
     kw = {}
     if "method" in t:
-        if t["method"] == "radau":
-            raise ValueError("[integrator] method 'radau' is not available in spline_ref; use "
-                             "bdf2 (implicit, error controlled)")
         kw["method"] = _choice("[integrator] method", t["method"], METHODS)
     for k in ("rtol", "atol", "energy_tol"):
         if k in t:

@@ -106,7 +106,8 @@ def test_bad_input():
         solve(linear, (0.0, 1.0), Y0, method="rk4")
     with pytest.raises(ValueError, match="t_bound"):
         solve(linear, (1.0, 0.0), Y0, method="rk45")
-    assert set(METHODS) == {"euler", "rk4", "rk23", "rk45", "cash-karp", "dop853", "bdf2"}
+    assert set(METHODS) == {"euler", "rk4", "rk23", "rk45", "cash-karp", "dop853", "bdf2",
+                            "radau"}
 
 
 # ----------------------------------------------------------------------- embedded pairs, BDF2
@@ -137,10 +138,11 @@ def test_tableaux_are_consistent(method):
     ("cash-karp", 5, (0.2, 0.1, 0.05)),
     ("dop853", 8, (0.5, 0.25, 0.125)),
     ("bdf2", 2, (0.05, 0.025, 0.0125)),
+    ("radau", 5, (0.4, 0.2, 0.1)),
 ])
 def test_orders_on_a_nonlinear_ode(method, order, hs):
     """Fixed steps on the logistic equation; measured orders rk23 3.04/3.02, rk45 5.47/4.92
-    (at h 0.2..0.05), cash-karp 5.6/5.2, dop853 8.1/7.7 (h 0.5..0.125), bdf2 1.97/1.99."""
+    (at h 0.2..0.05), cash-karp 5.6/5.2, dop853 8.1/7.7 (h 0.5..0.125), bdf2 1.97/1.99, radau 4.97/4.99."""
     errs = []
     for h in hs:
         res = solve(logistic, (0.0, 4.0), YL, method=method, h=h)
@@ -151,11 +153,13 @@ def test_orders_on_a_nonlinear_ode(method, order, hs):
 
 
 @pytest.mark.parametrize("method,order", [("rk23", 3), ("rk45", 5), ("cash-karp", 5),
-                                          ("dop853", 8), ("bdf2", 2)])
+                                          ("dop853", 8), ("bdf2", 2), ("radau", 5)])
 def test_adaptive_error_control(method, order):
     """Error falls with the tolerance and steps grow like tol^(-1/order): the fitted slope of
     log(error) against log(steps) over tol = 1e-6 .. 1e-10 is -order (measured rk23 -3.0,
-    rk45 -5.3..-6.4, cash-karp -5.7..-6.2, bdf2 -2.0..-2.1, dop853 -6.7 over 1e-8..1e-10)."""
+    rk45 -5.3..-6.4, cash-karp -5.7..-6.2, bdf2 -2.0..-2.1, dop853 -6.7 over 1e-8..1e-10,
+    radau -4.6 with 19, 55, 170 steps at 1e-6, 1e-8, 1e-10: Radau's steps follow its
+    3rd-order estimate, tol^(-1/4))."""
     tols = (1e-8, 1e-10, 1e-12) if method == "dop853" else (1e-6, 1e-8, 1e-10)
     steps, errs = [], []
     for tol in tols:
@@ -188,19 +192,49 @@ def stiff_system():
     return (lambda t, y: -M @ (y - g(t)) + dg(t)), y0, exact
 
 
-def test_adaptive_bdf2_on_a_stiff_system():
+def test_radau_error_estimate_is_fourth_order_in_h():
+    """One step of the embedded estimate from the same state: ratios 15.8, 16.1, 16.1 per
+    halving of h (local error of the embedded 3rd-order solution ~ h^4)."""
+    from spline_ref.integrators import Radau, lu_factor, lu_solve
+
+    est = []
+    for h in (0.4, 0.2, 0.1, 0.05):
+        r = Radau(logistic, 0.0, YL, 10.0, rtol=1.0, atol=1.0)
+        r._jacobian(0.0, YL)
+        ok, Z = r._newton(0.0, YL, h, np.full(3, 1e-12))
+        assert ok
+        M = lu_factor(np.eye(3) - h * r.G * r.J)
+        est.append(np.abs(lu_solve(M, r.G * (h * r.f + r.E @ Z))).max())
+    ratios = np.array(est[:-1]) / np.array(est[1:])
+    assert np.all(np.abs(np.log2(ratios) - 4) < 0.15), ratios
+
+
+@pytest.mark.parametrize("method", ["bdf2", "radau"])
+def test_implicit_methods_are_l_stable_with_error_control(method):
+    """y' = -1e8 (y - cos t) - sin t from y0 = 2: after the transient the adaptive steps are
+    set by the smooth solution, h lambda >> 1 (measured: bdf2 225 steps, h max 1.96, error
+    4.5e-9; radau 50 steps, h max 2.69, error 2.2e-10)."""
+    fun = lambda t, y: -1e8 * (y - np.cos(t)) - np.sin(t)
+    res = solve(fun, (0.0, 5.0), np.array([2.0]), method=method, rtol=1e-6, atol=1e-9)
+    assert res.success and abs(res.y[0, -1] - np.cos(5.0)) < 1e-5
+    assert np.diff(res.t).max() * 1e8 > 1e6 and res.nsteps < 500
+
+
+@pytest.mark.parametrize("method", ["bdf2", "radau"])
+def test_adaptive_implicit_on_a_stiff_system(method):
     """Stiffness ratio 1e6: adaptive BDF2 follows the transient and then takes steps far beyond
     the explicit stability limit (h lambda_max up to ~1e5), with the error set by rtol;
-    RK45 is held at h < 3.3e-6 by stability. Measured: bdf2 1080 steps (33 rejected, most in
-    the transient from h = 1.5e-10), max h = 0.079 (h lambda_max = 8e4), one Jacobian."""
+    RK45 is held at h < 3.3e-6 by stability. Measured (rtol 1e-6 | 1e-8): bdf2 1080 steps (33
+    rejected, most in the transient), max h 0.079 (h lambda_max = 8e4), one Jacobian, error
+    2.9e-5 | 6590 steps, 4.5e-7; radau 158 steps, max h 0.20, error 3.7e-7 | 540 steps, 2e-10."""
     fun, y0, exact = stiff_system()
-    res = solve(fun, (0.0, 10.0), y0, method="bdf2", rtol=1e-6, atol=1e-8)
+    res = solve(fun, (0.0, 10.0), y0, method=method, rtol=1e-6, atol=1e-8)
     assert res.success and res.njev >= 1
     err = np.abs(res.y[:, -1] - exact(10.0)).max()
     assert err < 1e-3
     h = np.diff(res.t)
     assert h.max() * 1e6 > 1e4 and res.nsteps < 2000  # rk45 would need ~ 3e6 steps
-    res8 = solve(fun, (0.0, 10.0), y0, method="bdf2", rtol=1e-8, atol=1e-10)
+    res8 = solve(fun, (0.0, 10.0), y0, method=method, rtol=1e-8, atol=1e-10)
     assert np.abs(res8.y[:, -1] - exact(10.0)).max() < 0.05 * err
     rk = solve(fun, (0.0, 0.01), y0, method="rk45", rtol=1e-6, atol=1e-8)
     assert rk.success and np.diff(rk.t).max() < 4e-6  # stability bound ~ 3.3 / lambda_max
@@ -215,7 +249,7 @@ def test_projection_hook_and_extend():
         return y / np.linalg.norm(y)  # stay on the unit circle
 
     rot = np.array([[0.0, -1.0], [1.0, 0.0]])
-    for method in ("rk45", "bdf2", "rk4"):
+    for method in ("rk45", "bdf2", "radau", "rk4"):
         calls.clear()
         kw = dict(h=0.01) if method == "rk4" else {}
         res = solve(lambda t, y: rot @ y, (0.0, 1.0), np.array([1.0, 0.0]), method=method,

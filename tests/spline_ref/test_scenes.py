@@ -26,7 +26,7 @@ c0 = 0.0
 elements = 48
 degree = 4
 [integrator]
-method = "bdf2"
+method = "radau"
 rtol = 1e-6
 until = "equilibrium"
 energy_tol = 1e-8
@@ -92,7 +92,6 @@ def test_defaults_and_l2_time_unit():
     ("[discretization]\nelements = 2", r"\[discretization\] elements must be an integer >= 4"),
     ("[discretization]\nelemnts = 20", r"scene key \[discretization\] elemnts is unknown"),
     ("[integrator]\nmethod = \"lsoda\"", r"\[integrator\] method must be one of"),
-    ("[integrator]\nmethod = \"radau\"", r"radau"),
     ("[integrator]\nmethod = \"euler\"", r"\[integrator\] step .* required"),
     ("[integrator]\nrtol = 0", r"\[integrator\] rtol must be a positive number"),
     ("[integrator]\nrtol = 2", r"\[integrator\] rtol must be < 1"),
