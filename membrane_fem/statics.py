@@ -55,6 +55,8 @@ ADAPT_NECK = 0.2  # a posteriori mesh adaptation only for shapes with a neck nar
 ADAPT_PASSES = 2  # measured: the second pass gains 3x at 64 elements, a third nothing
 ADAPT_LAMBDA = 10.0  # R0^3: weight of the curvature-jump density in the mesh monitor
 ADAPT_POWER = 0.5  # monitor 1 + (ADAPT_LAMBDA K)^ADAPT_POWER, K = [k1] / h^2 at the nodes
+PEAR_ANCHOR_STEP = 0.04  # if the push misses the pear at v, push at v - k * step and continue
+PEAR_ANCHOR_TRIES = 2  # measured: c0 = 3, v = 0.84 and 0.88 need it (0.76 .. 0.80 do not)
 SYMMETRY_TOL = 1e-6  # |centroid - pole midpoint| / z extent below this counts as up-down symmetric
 
 
@@ -761,9 +763,12 @@ def _asymmetric_branch(curve, v, c0, branch, penalty, base, tol):
 
     Stomatocyte: Newton from :func:`cup` with the rim angles CUP_ANGLES in turn, accepting the
     first valid stomatocyte (measured: 55 degrees with PATH_PENALTY_STOMATOCYTE converges for
-    16..96 elements at v = 0.55). Pear: the asymmetry (area-weighted mean height minus pole midpoint) is continued from
-    0 with an extra constraint on the prolate of the same (v, c0) and released at each step until
-    Newton without it lands on a pear.
+    16..96 elements at v = 0.55). Pear (:func:`_pear_push`): the asymmetry (area-weighted mean
+    height minus pole midpoint) is continued from 0 with an extra constraint on the prolate of
+    the same (v, c0) and released at each step until Newton without it lands on a pear. Near the
+    fold of the pear branch in v the constrained path folds before it reaches the pear (c0 = 3,
+    v = 0.84: the offset turns at 0.346 with its multiplier still -0.45); then the push is made
+    at v - PEAR_ANCHOR_STEP (and twice that) and the pear continued in v back to the target.
     """
     if branch == "stomatocyte":
         its, sol = 0, None
@@ -779,6 +784,29 @@ def _asymmetric_branch(curve, v, c0, branch, penalty, base, tol):
         if sol is None:
             raise ValueError(f"the stomatocyte branch is not available at v = {v} (no cup guess)")
         return sol, its
+    sol, its = _pear_push(curve, v, c0, penalty, base, tol)
+    if sol.converged and _is_branch(curve, sol.x, branch):
+        return sol, its
+    # near the fold of the pear branch the push misses it: push at smaller v, continue back in v
+    for k in range(1, PEAR_ANCHOR_TRIES + 1):
+        va = v - k * PEAR_ANCHOR_STEP
+        if va <= 0.0:
+            break
+        ba = [cons.area(S0), cons.volume(va * 4.0 * np.pi / 3.0), cons.translation()]
+        sa, ka = _pear_push(curve, va, c0, penalty, ba, tol)
+        its += ka
+        if not (sa.converged and _is_branch(curve, sa.x, branch)):
+            continue
+        sc, kc = continuation(curve, sa.x, sa.multipliers, (va, c0), (v, c0), penalty, tol)
+        its += kc
+        if sc is not None and sc.converged and _is_branch(curve, sc.x, branch):
+            return sc, its
+    return sol, its
+
+
+def _pear_push(curve, v, c0, penalty, base, tol):
+    """Prolate of (v, c0), then the asymmetry constraint at offsets 0.01, 0.02, .. 0.3, released
+    after each step; returns the first release that lands on a pear (or the last attempt)."""
     sol, its = _symmetric_branch(curve, v, c0, "prolate", penalty, base, tol)
     if not sol.converged:
         return sol, its
@@ -797,7 +825,7 @@ def _asymmetric_branch(curve, v, c0, branch, penalty, base, tol):
         x, mult = sk.x, sk.multipliers[:3]
         sr = newton_kkt(curve, x, c0, penalty, base, mult0=mult, tol=tol)
         its += sr.iterations
-        if sr.converged and _is_branch(curve, sr.x, branch):
+        if sr.converged and _is_branch(curve, sr.x, "pear"):
             return sr, its
         best = sr
     return best, its

@@ -84,3 +84,19 @@ def test_grading_does_not_pay():
         uniform = abs(tab[(branch, v, c0, 0.0)][0])
         best = min(abs(tab[(branch, v, c0, g)][0]) for g in (-0.3, 0.0, 0.3))
         assert uniform < 3.0 * best
+
+
+@pytest.mark.parametrize("v", [0.84, 0.88])
+def test_pear_near_the_fold_by_continuation_in_v(v):
+    """c0 = 3 near the fold of the pear branch (v = 0.8905): the asymmetry push at v misses the
+    pear, the push at v - 0.04 and continuation in v find it. Measured at 64 elements: e - e_ref
+    1.1e-8 at 0.84 (neck 0.25, uniform mesh), 2.1e-9 at 0.88 (neck 0.15, adapted mesh)."""
+    from membrane_fem.statics import equilibrium, neck_radius
+    from verification.reference import equilibrium as ref_equilibrium
+
+    ref = ref_equilibrium(v, 3.0, "pear").to_dict()
+    r = equilibrium(v, 3.0, "pear", elements=64)
+    assert ref["converged"] and r.converged and r.branch_detected == "pear"
+    assert abs(r.energy - ref["energy"]) < 3e-8
+    assert abs(neck_radius(r.curve, r.x) - ref["neck_radius"]) < 1e-4
+    assert r.adapt_passes == (2 if ref["neck_radius"] < 0.2 else 0)
