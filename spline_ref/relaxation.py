@@ -335,8 +335,62 @@ def _finish(summary, out, sc, arrays, quiet):
         return summary
     d = Path(out) if out is not None else Path("runs") / sc.name
     d.mkdir(parents=True, exist_ok=True)
+    summary["out"] = str(d)
     if arrays is not None:
         np.savez_compressed(d / "trajectory.npz", **arrays)
-    summary["out"] = str(d)
+        summary["plots"] = plot(d, summary, arrays)
     (d / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     return summary
+
+
+def plot(d: Path, summary: dict, arrays: dict) -> list[str]:
+    """The seed's three figures (PNG in ``d``): e(t); W(t) log-log; log(e - e_inf) against t
+    with the fitted line on its window; plus the meridians at a few output times."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .geometry import sample
+
+    t, e, W = arrays["times_s"], arrays["e"], arrays["W"]
+    files = []
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    ax[0].plot(t, e, "k-")
+    ax[0].set(xlabel="t [s]", ylabel="e = E / 8 pi kappa", title=summary["scene"])
+    pos = (t > 0) & (W > 0)
+    ax[1].loglog(t[pos], W[pos], "k-")
+    ax[1].set(xlabel="t [s]", ylabel="W [kappa / tau]", title="dissipation")
+    fit = summary.get("relaxation_fit", {})
+    e_inf = fit.get("e_inf", e[-1])
+    ex = e - e_inf
+    ok = ex > 0
+    ax[2].semilogy(t[ok], ex[ok], "k.", ms=3)
+    tau_s = summary.get("relaxation_time")
+    if tau_s and fit.get("t_window"):
+        tw = np.array(fit["t_window"]) * summary["time_unit_s"]
+        sel = (t >= tw[0]) & (t <= tw[1])
+        c = np.polyfit(t[sel], np.log(ex[sel]), 1)
+        ax[2].semilogy(tw, np.exp(np.polyval(c, tw)), "r-",
+                       label=f"tau_E = {tau_s:.3e} s (fit window)")
+        ax[2].legend(fontsize=8)
+    ax[2].set(xlabel="t [s]", ylabel="e - e_inf", title="energy decay")
+    fig.tight_layout()
+    fig.savefig(d / "energy.png", dpi=100)
+    plt.close(fig)
+    files.append(str(d / "energy.png"))
+    basis = SplineBasis(len(arrays["knots"]) - 2 * int(arrays["degree"]) - 1, int(arrays["degree"]))
+    fig, ax = plt.subplots(figsize=(4, 5))
+    u = np.linspace(0.0, 1.0, 400)
+    idx = np.unique(np.linspace(0, len(t) - 1, 6).astype(int))
+    for k in idx:
+        r, z = sample(basis, arrays["P"][k], u)
+        ax.plot(np.concatenate([-r[::-1], r]), np.concatenate([z[::-1], z]),
+                label=f"t = {t[k]:.2e} s")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(d / "shapes.png", dpi=100)
+    plt.close(fig)
+    files.append(str(d / "shapes.png"))
+    return files
