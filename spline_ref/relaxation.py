@@ -30,7 +30,8 @@ Outputs in ``out`` (default ``runs/<name>``):
   projection), ``P`` (k, 2n) control points at the output times ([r_0..r_{n-1}, z_0..z_{n-1}],
   reduced), ``step_times_s``, ``step_sizes_s``, ``drift_area``, ``drift_volume`` (relative
   errors before each projection), ``knots``, ``degree``;
-* ``summary.json`` (also returned): status ("finished" or the failure), message, final_energy,
+* ``summary.json`` (also returned): status ("finished", "stalled" when the energy criterion
+  stopped a run whose shape is not stationary (:data:`STALL_RATIO`), or the failure), message, final_energy,
   relaxation_time (s), energy_identity_error, area_error, volume_error, steps, rejected, nfev,
   njev, seconds (wall) and more, see :func:`run`.
 
@@ -53,7 +54,7 @@ from threadpoolctl import threadpool_limits
 from . import dynamics as Dy
 from . import functionals as F
 from .basis import SplineBasis
-from .constraints import pole_map
+from .constraints import pole_map, pole_rows
 from .geometry import Geometry
 from .integrators import METHODS
 from .scenes import Scene, load
@@ -136,7 +137,50 @@ class Projection:
         return out
 
 
+# ------------------------------------------------------------------------------ mesh motion
+#: weight of the tangential mesh velocity against the normal mismatch (mesh = "normal")
+MESH_TANGENTIAL_WEIGHT = 1e-2
+
+
+def mesh_velocity(basis: SplineBasis, P, V, weight: float = MESH_TANGENTIAL_WEIGHT):
+    """Arbitrary Lagrangian-Eulerian mesh velocity U (2n,) for the physical velocity V (2n,):
+    the pole-regular spline velocity minimising
+    (1/2) ∫ ((U - V) . n)^2 dS + (weight / 2) ∫ (U . t)^2 dS,
+    i.e. the shape moves with V's normal velocity (to the spline space's accuracy) while the
+    control points do not follow the material tangentially. Solves
+    [[Dn + weight Dt, C^T], [C, 0]] [U, mu] = [Dn V, 0] with C the pole rows."""
+    from .dissipation import l2_normal, l2_tangential
+
+    geom = Geometry(basis, P)
+    Dn = l2_normal(geom)
+    A = Dn + weight * l2_tangential(geom)
+    C = pole_rows(basis.n)
+    m = C.shape[0]
+    K = np.block([[A, C.T], [C, np.zeros((m, m))]])
+    sol = np.linalg.solve(K, np.concatenate([Dn @ V, np.zeros(m)]))
+    return sol[: V.size]
+
+
 # ------------------------------------------------------------------------------ analysis
+#: a run stopped by the energy criterion whose stationarity residual (below) is above this
+#: fraction of its initial value has stalled, not relaxed (measured on the shipped scenes:
+#: <= 5.5e-4 for the runs that reach a sphere or prolate, 0.56 - 0.70 for the stalled
+#: stomatocyte under membrane viscosity)
+STALL_RATIO = 1e-2
+
+
+def stationarity_residual(basis: SplineBasis, P, C0: float, volume: bool) -> float:
+    """|T^T (dE/dP + sigma dS/dP (- p dV/dP))| minimised over the constant multipliers
+    (T: pole-regular directions): zero at a stationary shape of E at fixed area (and volume)."""
+    g = Geometry(basis, P)
+    T = pole_map(basis.n, fix_translation=False)
+    gE = T.T @ F.energy(C0=C0).gradient(g)
+    G = [T.T @ F.area().gradient(g)] + ([T.T @ F.volume().gradient(g)] if volume else [])
+    G = np.array(G).T
+    lam = np.linalg.lstsq(G, -gE, rcond=None)[0]
+    return float(np.linalg.norm(gE + G @ lam))
+
+
 def asymptotic_energy(e) -> tuple[float, str]:
     """e_inf: Aitken's extrapolation of the last three outputs (exact for a single exponential
     tail at equal output intervals) when it lies between the final energy and one interval's
@@ -208,6 +252,7 @@ def _run(sc: Scene, out, quiet) -> dict:
                "constrain_volume": sc.physics.constrain_volume, "c0": c0,
                "initial": {"shape": sc.initial.shape, **info}, "method": itg.method,
                "rtol": itg.rtol, "atol": itg.atol, "elements": basis.elements,
+               "mesh": sc.discretization.mesh,
                "degree": basis.degree, "time_unit_s": tau,
                "time_unit": ("mu R0^2 / kappa" if "membrane" in names else
                              "mu_hat R0^4 / kappa")}
@@ -221,8 +266,12 @@ def _run(sc: Scene, out, quiet) -> dict:
     kw = dict(dissipation=names, C0=c0, volume=sc.physics.constrain_volume, mu_hat=mu_hat_red,
               mu=mu_red)
 
+    ale = sc.discretization.mesh == "normal"
+
     def rhs(t, y):
         Pdot, _, W = Dy.flow_velocity(basis, y[:-1], **kw)
+        if ale:
+            Pdot = mesh_velocity(basis, y[:-1], Pdot)
         return np.concatenate([Pdot, [2.0 * W]])
 
     proj = Projection(basis, V0)
@@ -258,6 +307,11 @@ def _run(sc: Scene, out, quiet) -> dict:
         if solver.nsteps >= itg.max_steps and solver.status == "running":
             status, message = "failed: max_steps", f"max_steps = {itg.max_steps} reached"
             break
+        if time.perf_counter() - wall0 > itg.max_wall:
+            status = "failed: max_wall"
+            message = (f"wall-clock limit {itg.max_wall:g} s reached at t = {solver.t * tau:.4e} s"
+                       f" (last step {step_h[-1] * tau:.2e} s)")
+            break
         if solver.status != "finished":
             continue
         # an output time
@@ -292,6 +346,16 @@ def _run(sc: Scene, out, quiet) -> dict:
     per, cum, nint = identity_errors(E, Q)
     drift = np.array(proj.drift) if proj.drift else np.zeros((0, 2))
     Pf = Ps[-1]
+    vol = sc.physics.constrain_volume
+    res0 = stationarity_residual(basis, P0, c0, vol)
+    res1 = stationarity_residual(basis, Pf, c0, vol)
+    ratio = res1 / res0 if res0 > 0 else None
+    if status == "finished" and message.startswith("equilibrium") and ratio is not None \
+            and ratio > STALL_RATIO:
+        status = "stalled"
+        message = (f"{message}; but the shape is not stationary: residual of E + sigma S"
+                   f"{' - p V' if vol else ''} fell only to {ratio:.2e} of its initial value "
+                   f"(> {STALL_RATIO:g}): the flow stalled")
     try:
         final_branch = classify(basis, Pf, c0)
     except Exception as exc:  # a degenerate curve: report, do not fail the summary
@@ -319,6 +383,7 @@ def _run(sc: Scene, out, quiet) -> dict:
         "max_drift_area": float(np.abs(drift[:, 0]).max()) if drift.size else 0.0,
         "max_drift_volume": (float(np.nanmax(np.abs(drift[:, 1]))) if drift.size and V0 is not
                              None else None),
+        "stationarity_residual": res1, "stationarity_residual_ratio": ratio,
         "final_reduced_volume": float(Geometry(basis, Pf).volume / (4 * np.pi / 3)),
         "final_branch": final_branch,
         "seconds": time.perf_counter() - wall0,

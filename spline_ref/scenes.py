@@ -24,6 +24,7 @@ A scene file (issue 5, item 6; every table and key optional, defaults below)::
     [discretization]
     elements = 48
     degree = 4                           # >= 3
+    mesh = "material"                    # or "normal" (ALE: mesh moves with v_n only; extension)
     [integrator]
     method = "bdf2"                      # euler|rk4|rk23|rk45|cash-karp|dop853|bdf2|radau
     rtol = 1e-6
@@ -32,6 +33,7 @@ A scene file (issue 5, item 6; every table and key optional, defaults below)::
     until = "equilibrium"                # or a time in seconds
     energy_tol = 1e-8                    # "equilibrium": relative energy change per output interval
     max_steps = 200000                   # (extension)
+    max_wall = 600                       # wall-clock limit of the run, s (extension)
     [output]
     every = 0.01                         # seconds of simulated time
 
@@ -89,6 +91,9 @@ class Physics:
 class Discretization:
     elements: int = 48
     degree: int = 4
+    #: "material": control points move with the physical velocity; "normal": ALE, they move
+    #: with its normal part only (spline_ref.relaxation.mesh_velocity)
+    mesh: str = "material"
 
 
 @dataclass(frozen=True)
@@ -100,6 +105,7 @@ class IntegratorSpec:
     until: object = "equilibrium"  # "equilibrium" or seconds (float)
     energy_tol: float = 1e-8
     max_steps: int = 200_000
+    max_wall: float = 600.0
 
 
 @dataclass(frozen=True)
@@ -236,8 +242,10 @@ def _physics(t) -> Physics:
 
 
 def _discretization(t) -> Discretization:
-    _unknown("discretization", t, ("elements", "degree"))
+    _unknown("discretization", t, ("elements", "degree", "mesh"))
     kw = {}
+    if "mesh" in t:
+        kw["mesh"] = _choice("[discretization] mesh", t["mesh"], ("material", "normal"))
     if "elements" in t:
         kw["elements"] = _integer("[discretization] elements", t["elements"], 4)
     if "degree" in t:
@@ -247,11 +255,11 @@ def _discretization(t) -> Discretization:
 
 def _integrator(t) -> IntegratorSpec:
     _unknown("integrator", t, ("method", "rtol", "atol", "step", "until", "energy_tol",
-                               "max_steps"))
+                               "max_steps", "max_wall"))
     kw = {}
     if "method" in t:
         kw["method"] = _choice("[integrator] method", t["method"], METHODS)
-    for k in ("rtol", "atol", "energy_tol"):
+    for k in ("rtol", "atol", "energy_tol", "max_wall"):
         if k in t:
             kw[k] = _positive(f"[integrator] {k}", t[k])
     if kw.get("rtol", 0) >= 1:

@@ -122,3 +122,65 @@ def test_relaxation_fit_rule():
     assert fit["tau"] == pytest.approx(1.5, rel=1e-6) and fit["residual"] < 1e-6
     assert fit["e_inf_rule"].startswith("Aitken")
     assert R.relaxation_fit(t[:5], e[:5])["tau"] is None
+
+
+# shipped scenes that run to equilibrium, with the branch they end on (measured, radau,
+# rtol 1e-8; wall times and errors in the issue note)
+SHIPPED_FINISHING = {
+    "oblate-l2": "sphere", "oblate-membrane": "sphere", "pear-l2": "prolate",
+    "pear-membrane": "prolate", "pear-l2-free": "sphere", "pear-membrane-free": "sphere",
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(SHIPPED_FINISHING))
+def test_shipped_scene_runs_to_equilibrium(name, tmp_path):
+    """Acceptance of issue 5 on the shipped trajectories: energy identity to 1e-6 per output
+    interval, area (and volume) after projection below 1e-10 relative."""
+    s = R.run(name, out=tmp_path, quiet=True)
+    assert s["status"] == "finished" and s["message"].startswith("equilibrium")
+    assert s["final_branch"] == SHIPPED_FINISHING[name]
+    assert s["energy_identity_error"] < 1e-6
+    assert s["area_error"] < 1e-10
+    if s["constrain_volume"]:
+        assert s["volume_error"] < 1e-10
+    assert s["final_energy"] < s["initial_energy"]
+
+
+def test_stationarity_residual_separates_equilibria_from_other_shapes():
+    """At a statics equilibrium (fixed area and volume) the residual is small against |dE/dP|;
+    with the volume constraint released it is not (the pressure force is unbalanced).
+    Measured at 16 elements: 1.0e-4 and 0.98 of |dE/dP|."""
+    from spline_ref import functionals as F
+    from spline_ref.geometry import Geometry
+    from spline_ref.statics import equilibrium
+
+    res = equilibrium(0.7, 0.0, "oblate", 16, 5)
+    scale = np.linalg.norm(F.energy().gradient(Geometry(res.basis, res.P)))
+    fixed = R.stationarity_residual(res.basis, res.P, 0.0, True)
+    free = R.stationarity_residual(res.basis, res.P, 0.0, False)
+    assert fixed < 1e-3 * scale and free > 0.5 * scale
+
+
+def test_mesh_velocity_keeps_the_normal_velocity():
+    """ALE mesh velocity: same normal velocity as the physical one to the spline space's
+    accuracy, much smaller tangential velocity, pole-regular. Measured on a P_3 perturbation
+    0.1 under membrane flow: normal mismatch 3.6e-5, tangential ratio 1.3e-3 (L2 norms)."""
+    from spline_ref.constraints import pole_rows
+    from spline_ref.dissipation import rows, velocity_jet
+    from spline_ref.geometry import Geometry
+
+    basis = SplineBasis(16, 5)
+    P = Dy.perturbed_sphere(basis, 3, 0.1)
+    V = Dy.flow_velocity(basis, P, ["membrane"])[0]
+    U = R.mesh_velocity(basis, P, V)
+    g = Geometry(basis, P)
+    rw = rows(g)
+
+    def comp(X, k):
+        return np.einsum("jeq,jeq->eq", rw[k], velocity_jet(basis, X))
+
+    l2 = lambda f: np.sqrt((f**2 * g.dS).sum())
+    assert l2(comp(U, "vn") - comp(V, "vn")) < 1e-2 * l2(comp(V, "vn"))
+    assert l2(comp(U, "vt")) < 0.2 * l2(comp(V, "vt"))
+    assert np.abs(pole_rows(basis.n) @ U).max() < 1e-12
