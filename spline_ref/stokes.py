@@ -31,7 +31,8 @@ Where the rings meet, M_rr, M_zz ~ -2 log|x - x0| and M_rz, M_zr ~ dz log|x - x0
 Singular quadrature
 -------------------
 The velocity is needed at target points u0 (Gauss points of the outer rule). Sources on spans at
-least two spans away from the target's span use an ``nfar``-point Gauss rule. The target's own
+least two spans away from the target's span use the same Gauss rule as the targets, so that
+reciprocity gives half of those kernel values for free. The target's own
 span is split at u0 and, with the two neighbouring spans, integrated by a tanh-sinh
 (double-exponential) rule on each piece: it clusters nodes at the piece ends, so the logarithmic
 singularity at u0 (and its near presence at the neighbour spans' ends) costs only exponentially
@@ -52,6 +53,7 @@ Matrices (traction space = the same B-splines as the velocity, both components; 
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -133,6 +135,7 @@ def ring_kernel(r, z, r0, z0) -> np.ndarray:
     out[..., 1, 0] = cz * (dr * Ed + r0 * DmP)
     out[..., 1, 1] = c * (K + dz2 * Ed)
     out[same] = 0.0
+    out[..., 0, :][r0 == 0.0] = 0.0  # on the axis the radial velocity vanishes by symmetry
     return out
 
 
@@ -177,20 +180,19 @@ class SingleLayer:
     """Galerkin single layer on the B-spline space of ``basis`` (module docstring).
 
     ``nouter`` Gauss points per span for the outer (target) integral (default degree + 3),
-    ``nfar`` Gauss points per span for sources two or more spans away, ``ts_step``/``ts_span``
+    also the rule of the sources two or more spans away; ``ts_step``/``ts_span``
     the tanh-sinh rule on the singular and neighbouring pieces. All tables below are geometry
     independent and cached; :meth:`matrix` then costs kernel evaluations and small contractions.
     """
 
     basis: SplineBasis
     nouter: int | None = None
-    nfar: int = 8
     ts_step: float = 1.0 / 6.0
     ts_span: float = 3.0
 
     def __post_init__(self):
         if self.nouter is None:
-            object.__setattr__(self, "nouter", self.basis.degree + 3)
+            object.__setattr__(self, "nouter", self.basis.degree + 5)
         if self.basis.elements < 3:
             raise ValueError(f"the single layer needs at least 3 elements, got {self.basis.elements}")
 
@@ -203,9 +205,9 @@ class SingleLayer:
     def _outer(self):
         return gauss01(self.nouter)
 
-    @cached_property
+    @property
     def _far(self):
-        return gauss01(self.nfar)
+        return self._outer
 
     @cached_property
     def u0(self) -> np.ndarray:
@@ -265,10 +267,17 @@ class SingleLayer:
         return tgt, far, near, span, valid
 
     @cached_property
-    def _far_mask(self):
-        """(E, E) True where source span s is two or more spans from target span e."""
-        e = np.arange(self.basis.elements)
-        return np.abs(e[:, None] - e[None, :]) >= 2
+    def _far_pairs(self):
+        """Span pairs (i, j), j >= i + 2, each (npairs,)."""
+        i, j = np.triu_indices(self.basis.elements, 2)
+        return i, j
+
+    def self_span_rule(self, e: int, q: int):
+        """Nodes u and weights (in u) of the rule on the target's own span for target (e, q):
+        the span split at u0 = self.u0[e, q], tanh-sinh on both pieces."""
+        off, ref, wn, _ = self._near_layout
+        own = off == 0
+        return (e + ref[q, own]) * self.h, wn[q, own]
 
     # ---------------------------------------------------------------- geometry
     def _geometry(self, P=None, curve=None):
@@ -304,9 +313,17 @@ class SingleLayer:
         (r0, z0, _), (rf, zf, af), (rn, zn, an) = geo
         _, _, wn, _ = self._near_layout
         _, _, _, _, valid = self._tables
-        Mf = ring_kernel(rf[None, None], zf[None, None], r0[:, :, None, None], z0[:, :, None, None])
-        wf = self._far[1] * self.h * af  # (E, nf)
-        Mf *= (wf[None, None] * self._far_mask[:, None, :, None])[..., None, None]
+        ip, jp = self._far_pairs
+        E, nq = r0.shape
+        # sources in span jp, targets in span ip: Mu[pair, q_target, q_source]
+        Mu = ring_kernel(r0[jp][:, None, :], z0[jp][:, None, :], r0[ip][:, :, None], z0[ip][:, :, None])
+        # reciprocity: M(x_t, x_s) (target in jp) = (r_t' / r_s') M(x_s, x_t)^T
+        ratio = r0[ip][:, :, None] / r0[jp][:, None, :]  # (pair, q in ip, q in jp)
+        Ml = np.swapaxes(np.swapaxes(Mu, 1, 2), 3, 4) * np.swapaxes(ratio, 1, 2)[..., None, None]
+        Mf = np.zeros((E, nq, E, nq, 2, 2))
+        Mf[ip, :, jp] = Mu
+        Mf[jp, :, ip] = Ml
+        Mf *= (self.w0 * af)[None, None, :, :, None, None]
         Mn = ring_kernel(rn, zn, r0[:, :, None], z0[:, :, None])
         wnear = wn[None] * an * valid[:, None, :]
         Mn *= wnear[..., None, None]
@@ -417,3 +434,81 @@ def sphere_block(l: int, a: float = 1.0, mu_b: float = 1.0) -> np.ndarray:
     jump = [[Tin[i][j] - Tout[i][j] for j in range(2)] for i in range(2)]
     S = inv(jump)
     return np.array([[float(S[i][j]) for j in range(2)] for i in range(2)]) * (a / mu_b)
+
+
+# ------------------------------------------------------------------------------ bulk damping
+def volume_flux(layer: SingleLayer, P=None, curve=None) -> np.ndarray:
+    """(2n,) b_(a k) = ∫ N_k n_out,a dS with n_out = (z', -r')/a the outward normal; for a
+    velocity spline Pdot, b . Pdot = dV/dt exactly (the integrand 2 pi r N_k (z', -r') is a
+    polynomial on each span, integrated exactly by the outer rule when nouter >= 3p/2 + 1)."""
+    b = layer.basis
+    n = b.n
+    T = layer._tables[0][0]  # (E, nq, p+1)
+    if curve is not None:
+        r, _, r1, z1 = curve(layer.u0)
+    else:
+        Pp = as_points(P, n)
+        loc = Pp[:, b.conn]
+        tab = layer._tables[0]
+        r = np.einsum("eqj,ej->eq", tab[0], loc[0])
+        r1 = np.einsum("eqj,ej->eq", tab[1], loc[0])
+        z1 = np.einsum("eqj,ej->eq", tab[1], loc[1])
+    w = TWO_PI * r * layer.w0[None, :]
+    out = np.zeros(2 * n)
+    for c, g in ((0, z1), (1, -r1)):
+        np.add.at(out, c * n + b.conn, np.einsum("eqj,eq->ej", T, w * g))
+    return out
+
+
+def bulk_damping(layer: SingleLayer, P=None, curve=None, mu_b: float = 1.0, deflation: float = 1.0,
+                 return_parts: bool = False):
+    """(2n, 2n) bulk damping D_st = C A_c^-1 C, W = Pdot^T D_st Pdot / 2 = mu_b ∫ D:D dV.
+
+    A is the Galerkin single layer, symmetrised (A + A^T)/2 (its antisymmetric part is quadrature
+    error, measured in the tests). The continuous single layer annihilates the normal density
+    (∫ G . n dS = 0: incompressibility), so A is singular up to discretisation error (its
+    smallest eigenvalue is ~1e-16 of the largest at 64 elements). It is deflated:
+    A_c = A + c b b^T with b = :func:`volume_flux` and c = deflation * 2 R / (3 mu_b S),
+    R = sqrt(S / (4 pi)) (the normal mode then gets the l = 1 eigenvalue scale of a sphere). In
+    the continuum this leaves the traction and the dissipation of every volume-conserving
+    velocity unchanged (it only fixes the free constant pressure: ∫ q . n dS = 0) and charges a
+    finite dissipation ~ (dV/dt)^2 / c to volume changes; so the flow must keep the discrete
+    volume constraint b . Pdot = 0. ``deflation = 0`` gives the plain (ill-conditioned) M A^-1 M^T.
+    ``return_parts`` also returns (A_c, C).
+    """
+    from scipy.linalg import cho_factor, cho_solve
+
+    A = layer.matrix(P, curve, mu_b=mu_b)
+    A = 0.5 * (A + A.T)
+    C = layer.coupling(P, curve)
+    if deflation:
+        b = volume_flux(layer, P, curve)
+        S = C[: layer.basis.n, : layer.basis.n].sum()  # ∫ (sum_i N_i)(sum_k N_k) dS = area
+        R = np.sqrt(S / (4.0 * np.pi))
+        A = A + (deflation * 2.0 * R / (3.0 * mu_b * S)) * np.outer(b, b)
+        D = C @ cho_solve(cho_factor(A), C)
+    else:
+        D = C @ np.linalg.solve(A, C)
+    D = 0.5 * (D + D.T)
+    return (D, A, C) if return_parts else D
+
+
+def assembly_times(elements=(8, 16, 32, 64), degree: int = 3, repeat: int = 5):
+    """[(elements, seconds)]: best wall time of A and C on the unit sphere, tables cached (the
+    geometry-independent part is built once per basis, as in a time step)."""
+    from .dynamics import unit_sphere
+
+    rows = []
+    for E in elements:
+        b = SplineBasis(E, degree)
+        sl = SingleLayer(b)
+        P = unit_sphere(b)
+        sl.matrix(P)
+        best = np.inf
+        for _ in range(repeat):
+            t = time.perf_counter()
+            sl.matrix(P)
+            sl.coupling(P)
+            best = min(best, time.perf_counter() - t)
+        rows.append((E, best))
+    return rows
