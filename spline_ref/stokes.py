@@ -294,17 +294,24 @@ class SingleLayer:
                 out.append((r, z, np.hypot(r1, z1)))
             return out
         Pp = as_points(P, self.basis.n)
-        tgt, far, near, span, _ = self._tables
+        tgt, _, near, span, _ = self._tables
         conn = self.basis.conn
-        out = []
         loc = Pp[:, conn]  # (2, E, p+1)
-        for tab in (tgt, far):
-            v = np.einsum("deqj,cej->cdeq", tab, loc)
-            out.append((v[0, 0], v[1, 0], np.hypot(v[0, 1], v[1, 1])))
-        locn = Pp[:, conn[span]]  # (2, E, Nn, p+1)
-        v = np.einsum("deqkj,cekj->cdeqk", near, locn)
-        out.append((v[0, 0], v[1, 0], np.hypot(v[0, 1], v[1, 1])))
-        return out
+        v = np.einsum("deqj,cej->cdeq", tgt, loc)
+        g0 = (v[0, 0], v[1, 0], np.hypot(v[0, 1], v[1, 1]))
+        locn = Pp[:, conn[span]][:, :, None]  # (2, E, 1, Nn, p+1)
+        rn, r1 = ((near[d] * locn[0]).sum(-1) for d in (0, 1))
+        zn, z1 = ((near[d] * locn[1]).sum(-1) for d in (0, 1))
+        return [g0, g0, (rn, zn, np.hypot(r1, z1))]
+
+    def _target_geometry(self, P=None, curve=None):
+        """(r, z, a) at the targets, each (E, nq)."""
+        if curve is not None:
+            r, z, r1, z1 = curve(self.u0)
+            return r, z, np.hypot(r1, z1)
+        loc = as_points(P, self.basis.n)[:, self.basis.conn]
+        v = np.einsum("deqj,cej->cdeq", self._tables[0], loc)
+        return v[0, 0], v[1, 0], np.hypot(v[0, 1], v[1, 1])
 
     # ------------------------------------------------------------------ kernels
     def _kernels(self, geo):
@@ -349,36 +356,56 @@ class SingleLayer:
         b = self.basis
         E, p, n = b.elements, b.degree, b.n
         geo = self._geometry(P, curve)
-        Mf, Mn = self._kernels(geo)
-        tgt, far, near, span, _ = self._tables
-        r0, _, a0 = geo[0]
-        W0 = TWO_PI * r0 * a0 * self.w0[None, :]  # (E, nq)
+        tgt, _, near, span, valid = self._tables
+        (r0, z0, a0), _, (rn, zn, an) = geo
+        W0 = TWO_PI * r0 * a0 * self.w0[None, :]  # (E, nq) target weights of dS
         T0 = tgt[0] * W0[..., None]  # (E, nq, p+1)
-        # far: sum over target points q and source points f
-        Y = np.einsum("eqj,eqsfab->ejabsf", T0, Mf, optimize=True)
-        Zf = np.einsum("ejabsf,sfk->ejabsk", Y, far[0], optimize=True)  # (E,p+1,2,2,E,p+1)
-        # near: per offset group
+        S0 = tgt[0] * (a0 * self.w0[None, :])[..., None]  # source weights of dl
+        # far: targets in span ip, sources in span jp >= ip + 2. By reciprocity
+        # (r0 M_ab(x, x0) = r M_ba(x0, x)) the block with the roles exchanged is exactly the
+        # transpose, so A_far = U + U^T.
+        ip, jp = self._far_pairs
+        Mu = ring_kernel(r0[jp][:, None, :], z0[jp][:, None, :], r0[ip][:, :, None], z0[ip][:, :, None])
+        X = np.einsum("pqj,pqfab->pjabf", T0[ip], Mu, optimize=True)
+        Zf = np.einsum("pjabf,pfk->pjabk", X, S0[jp], optimize=True)  # (pairs, p+1, 2, 2, p+1)
+        # near: own span (split at u0) and the two neighbours, per offset group
+        Mn = ring_kernel(rn, zn, r0[:, :, None], z0[:, :, None])
+        wn = self._near_layout[2][None] * an * valid[:, None, :]
         off = self._near_layout[0]
-        Zn = np.stack([np.einsum("eqj,eqkab,eqkl->ejabl", T0, Mn[:, :, off == o], near[0][:, :, off == o],
-                                 optimize=True) for o in (-1, 0, 1)], axis=4)  # (E,p+1,2,2,3,p+1)
+        Zn = np.stack([np.einsum("eqj,eqkab,eqk,eqkl->ejabl", T0, Mn[:, :, off == o], wn[:, :, off == o],
+                                 near[0][:, :, off == o], optimize=True) for o in (-1, 0, 1)],
+                      axis=4)  # (E, p+1, 2, 2, 3, p+1)
+        ri, ci_f, ci_n = self._scatter
+        U = np.bincount(ci_f, Zf.ravel(), minlength=4 * n * n).reshape(2 * n, 2 * n)
+        Ad = U + U.T + np.bincount(ci_n, Zn.ravel(), minlength=4 * n * n).reshape(2 * n, 2 * n)
+        return Ad / (8.0 * np.pi * mu_b)
+
+    @cached_property
+    def _scatter(self):
+        """Flat (2n)^2 indices of the far (pairs, p+1, 2, 2, p+1) and near (E, p+1, 2, 2, 3, p+1)
+        local blocks."""
+        b = self.basis
+        E, p, n = b.elements, b.degree, b.n
         conn = b.conn
-        ab = np.arange(2)
-        rows = ab[None, None, :, None, None, None] * n + conn[:, :, None, None, None, None]
-        cols_f = ab[None, None, None, :, None, None] * n + conn[None, None, None, None, :, :]
+        ip, jp = self._far_pairs
+        a = np.arange(2)
+        rows = a[None, None, :, None, None] * n + conn[ip][:, :, None, None, None]
+        cols = a[None, None, None, :, None] * n + conn[jp][:, None, None, None, :]
+        shape = (ip.size, p + 1, 2, 2, p + 1)
+        far = (np.broadcast_to(rows, shape) * (2 * n) + np.broadcast_to(cols, shape)).ravel()
         sp = np.clip(np.arange(E)[:, None] + np.array([-1, 0, 1])[None, :], 0, E - 1)  # (E, 3)
-        cols_n = ab[None, None, None, :, None, None] * n + (sp[:, None, None, None, :, None]
-                                                            + np.arange(p + 1)[None, None, None, None, None, :])
-        idx = [(np.broadcast_to(rows, Z.shape) * (2 * n) + np.broadcast_to(c, Z.shape)).ravel()
-               for Z, c in ((Zf, cols_f), (Zn, cols_n))]
-        Ad = np.bincount(np.concatenate(idx), np.concatenate([Zf.ravel(), Zn.ravel()]),
-                         minlength=4 * n * n)
-        return Ad.reshape(2 * n, 2 * n) / (8.0 * np.pi * mu_b)
+        rows = a[None, None, :, None, None, None] * n + conn[:, :, None, None, None, None]
+        cols = a[None, None, None, :, None, None] * n + (sp[:, None, None, None, :, None]
+                                                         + np.arange(p + 1)[None, None, None, None, None, :])
+        shape = (E, p + 1, 2, 2, 3, p + 1)
+        near = (np.broadcast_to(rows, shape) * (2 * n) + np.broadcast_to(cols, shape)).ravel()
+        return None, far, near
 
     def coupling(self, P=None, curve=None) -> np.ndarray:
         """(2n, 2n) coupling C = blockdiag(∫ N_i N_k dS, same) with the outer rule."""
         b = self.basis
         n = b.n
-        r0, _, a0 = self._geometry(P, curve)[0]
+        r0, _, a0 = self._target_geometry(P, curve)
         T = self._tables[0][0]
         W0 = TWO_PI * r0 * a0 * self.w0[None, :]
         loc = np.einsum("eqj,eq,eqk->ejk", T, W0, T)
