@@ -93,16 +93,15 @@ def elliptic_combinations(m, p):
     (both given, so that neither is formed by cancellation). Arrays of one shape."""
     K = ellipkm1(p)
     E = ellipe(m)
-    small = m < M_SERIES
-    Dm = np.empty_like(m)
-    K1 = np.empty_like(m)
-    ms = m[small]
-    Dm[small] = _horner(_DM_SERIES, ms)
-    K1[small] = _horner(_K1_SERIES, ms)
-    big = ~small
-    mb, Kb, Eb = m[big], K[big], E[big]
-    Dm[big] = (Kb - Eb) / mb
-    K1[big] = ((2.0 - mb) * Kb - 2.0 * Eb) / mb
+    with np.errstate(divide="ignore", invalid="ignore"):
+        im = 1.0 / m
+        Dm = (K - E) * im
+        K1 = ((2.0 - m) * K - 2.0 * E) * im
+    small = np.flatnonzero(m < M_SERIES)
+    if small.size:
+        ms = m.ravel()[small]
+        np.put(Dm, small, _horner(_DM_SERIES, ms))
+        np.put(K1, small, _horner(_K1_SERIES, ms))
     return K, E, Dm, K1
 
 
@@ -134,8 +133,11 @@ def ring_kernel(r, z, r0, z0) -> np.ndarray:
     out[..., 0, 1] = cz * (dr * Ed - r * DmP)
     out[..., 1, 0] = cz * (dr * Ed + r0 * DmP)
     out[..., 1, 1] = c * (K + dz2 * Ed)
-    out[same] = 0.0
-    out[..., 0, :][r0 == 0.0] = 0.0  # on the axis the radial velocity vanishes by symmetry
+    if same.any():
+        out[same] = 0.0
+    axis = r0 == 0.0
+    if axis.any():
+        out[..., 0, :][axis] = 0.0  # on the axis the radial velocity vanishes by symmetry
     return out
 
 

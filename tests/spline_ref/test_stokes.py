@@ -238,10 +238,10 @@ def galerkin_errors(elements, lmax=4):
 def test_galerkin_identities_converge():
     rows = [galerkin_errors(E) for E in (8, 16, 32)]
     tr, hm, asym = np.array(rows).T
-    # measured: translation ~h^5.5, harmonics ~h^4, asymmetry ~h^2 (tables in the slow study)
+    # measured: translation ~h^5.5, harmonics ~h^4-6, asymmetry ~h^1.7 (tables in the slow study)
     assert tr[-1] < 1e-9 and np.log2(tr[-2] / tr[-1]) > 4.5
     assert hm[-1] < 1e-6 and np.log2(hm[-2] / hm[-1]) > 3.5
-    assert asym[-1] < 3e-10 and np.all(asym[1:] < asym[:-1])
+    assert asym[-1] < 2e-11 and np.all(asym[1:] < asym[:-1])
 
 
 def test_volume_flux_is_the_volume_gradient():
@@ -283,14 +283,48 @@ def test_bulk_damping_drag_and_definiteness():
     assert np.all(dc < 1e-12)  # measured ~3e-14 at every resolution
 
 
+def damping_power_errors(elements, lmax=4, mu_b=1.0):
+    """Worst relative error of Pdot^T D_st Pdot against the exact power ∫ q . u dS of the sphere's
+    harmonic velocities u = P_l e_r and dP_l/dth e_th (l = 1..lmax; all volume conserving),
+    Pdot their L2 projection, q = S_l^-1 u: power = 2 pi R^2 2/(2l+1) (q_n u_n + l(l+1) q_t u_t)."""
+    b = SplineBasis(elements, 3)
+    n = b.n
+    P = unit_sphere(b)
+    sl = St.SingleLayer(b)
+    D, _, C = St.bulk_damping(sl, P, mu_b=mu_b, return_parts=True)
+    r0, z0, a0 = sl._geometry(P)[0]
+    T = sl._tables[0][0]
+    w = 2 * np.pi * r0 * a0 * sl.w0[None, :]
+    R = np.sqrt(Geometry(b, P).area / (4 * np.pi))
+    worst = 0.0
+    for l in range(1, lmax + 1):
+        Si = np.linalg.inv(St.sphere_block(l, a=R, mu_b=mu_b))
+        for u in ((1.0, 0.0), (0.0, 1.0)):
+            F = harmonic(l, r0, z0, *u)
+            v = np.zeros(2 * n)
+            for c in (0, 1):
+                np.add.at(v, c * n + b.conn, np.einsum("eqj,eq->ej", T, w * F[c]))
+            Pd = np.linalg.solve(C, v)
+            q = Si @ np.array(u)
+            exact = 2 * np.pi * R**2 * 2 / (2 * l + 1) * (q[0] * u[0] + l * (l + 1) * q[1] * u[1])
+            worst = max(worst, abs(Pd @ D @ Pd / exact - 1))
+    return worst
+
+
+def test_damping_power_of_sphere_harmonics():
+    errs = [damping_power_errors(E) for E in (8, 16, 32)]
+    assert errs[-1] < 1e-6 and errs[2] < errs[1] < errs[0]
+
+
 # ---------------------------------------------------------------------------- slow studies
 @pytest.mark.slow
 def test_study_tables():
-    print("\nelements  translation(pointwise)  blocks(pointwise)  translation(Galerkin)  harmonics  asymmetry")
+    print("\nelements  translation(pointwise)  blocks(pointwise)  translation(Galerkin)  harmonics  "
+          "asymmetry  D_st power")
     for E in (4, 8, 16, 32, 64):
         g = galerkin_errors(E)
         print(f"{E:8d}  {translation_error_pointwise(E):.2e}  {block_error_pointwise(E):.2e}  "
-              f"{g[0]:.2e}  {g[1]:.2e}  {g[2]:.2e}")
+              f"{g[0]:.2e}  {g[1]:.2e}  {g[2]:.2e}  {damping_power_errors(E):.2e}")
     print("ts_step  coincident-span error (8 elements)")
     for s in (1 / 2, 1 / 3, 1 / 4, 1 / 5, 1 / 6, 1 / 8):
         print(f"{s:.3f}  {coincident_span_errors(8, s):.2e}")
