@@ -91,6 +91,8 @@ def _horner(coef, m):
 def elliptic_combinations(m, p):
     """K(m), E(m), Dm = (K - E)/m, K1 = ((2 - m) K - 2 E)/m for parameters m and p = 1 - m
     (both given, so that neither is formed by cancellation). Arrays of one shape."""
+    shape = np.shape(m)
+    m, p = np.atleast_1d(m), np.atleast_1d(p)
     K = ellipkm1(p)
     E = ellipe(m)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -102,7 +104,7 @@ def elliptic_combinations(m, p):
         ms = m.ravel()[small]
         np.put(Dm, small, _horner(_DM_SERIES, ms))
         np.put(K1, small, _horner(_K1_SERIES, ms))
-    return K, E, Dm, K1
+    return tuple(v.reshape(shape) for v in (K, E, Dm, K1))
 
 
 def ring_kernel(r, z, r0, z0) -> np.ndarray:
