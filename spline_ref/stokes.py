@@ -196,7 +196,7 @@ class SingleLayer:
 
     def __post_init__(self):
         if self.nouter is None:
-            object.__setattr__(self, "nouter", self.basis.degree + 5)
+            object.__setattr__(self, "nouter", self.basis.degree + 3)
         if self.basis.elements < 3:
             raise ValueError(f"the single layer needs at least 3 elements, got {self.basis.elements}")
 

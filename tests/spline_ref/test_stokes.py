@@ -151,20 +151,21 @@ def test_coincident_span_quadrature():
 
 
 # ---------------------------------------------------------------------- sphere identities
-def translation_error_pointwise(elements):
-    sl = St.SingleLayer(SplineBasis(elements, 3))
+def translation_error_pointwise(elements, nouter=None):
+    sl = St.SingleLayer(SplineBasis(elements, 3), nouter=nouter)
     u = sl.velocity(lambda uu: (np.zeros_like(uu), np.ones_like(uu)), curve=exact_sphere)
     return max(np.abs(u[0]).max(), np.abs(u[1] - 2.0 / 3.0).max()) / (2.0 / 3.0)
 
 
 def test_rigid_translation_pointwise():
     """Uniform q = F e_z / (4 pi a^2) on the exact unit sphere: u = F / (6 pi mu_b a) e_z."""
-    for E in (4, 8):
-        assert translation_error_pointwise(E) < 1e-13
+    errs = [translation_error_pointwise(E) for E in (4, 8, 16)]
+    assert errs[-1] < 4e-12 and errs[2] < errs[1] < errs[0]  # default 6-point far rule: ~h
+    assert translation_error_pointwise(8, nouter=8) < 1e-13
 
 
-def block_error_pointwise(elements, lmax=8):
-    sl = St.SingleLayer(SplineBasis(elements, 3))
+def block_error_pointwise(elements, lmax=8, nouter=None):
+    sl = St.SingleLayer(SplineBasis(elements, 3), nouter=nouter)
     r0, z0, _, _ = exact_sphere(sl.u0)
     errs = []
     for l in range(1, lmax + 1):
@@ -178,7 +179,8 @@ def block_error_pointwise(elements, lmax=8):
 
 
 def test_sphere_blocks_pointwise():
-    assert block_error_pointwise(8) < 1e-11
+    assert block_error_pointwise(8) < 2e-9 and block_error_pointwise(16) < 5e-11
+    assert block_error_pointwise(8, nouter=8) < 3e-12
 
 
 def test_sphere_block_closed_form():
@@ -241,7 +243,7 @@ def test_galerkin_identities_converge():
     # measured: translation ~h^5.5, harmonics ~h^4-6, asymmetry ~h^1.7 (tables in the slow study)
     assert tr[-1] < 1e-9 and np.log2(tr[-2] / tr[-1]) > 4.5
     assert hm[-1] < 1e-6 and np.log2(hm[-2] / hm[-1]) > 3.5
-    assert asym[-1] < 2e-11 and np.all(asym[1:] < asym[:-1])
+    assert asym[-1] < 2e-10 and np.all(asym[1:] < asym[:-1])
 
 
 def test_volume_flux_is_the_volume_gradient():
@@ -325,6 +327,9 @@ def test_study_tables():
         g = galerkin_errors(E)
         print(f"{E:8d}  {translation_error_pointwise(E):.2e}  {block_error_pointwise(E):.2e}  "
               f"{g[0]:.2e}  {g[1]:.2e}  {g[2]:.2e}  {damping_power_errors(E):.2e}")
+    print("nouter = 8 (pointwise translation, blocks):")
+    for E in (4, 8, 16, 32):
+        print(f"{E:8d}  {translation_error_pointwise(E, 8):.2e}  {block_error_pointwise(E, nouter=8):.2e}")
     print("ts_step  coincident-span error (8 elements)")
     for s in (1 / 2, 1 / 3, 1 / 4, 1 / 5, 1 / 6, 1 / 8):
         print(f"{s:.3f}  {coincident_span_errors(8, s):.2e}")
