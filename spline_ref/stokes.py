@@ -11,6 +11,9 @@ Equal viscosity ``mu_b`` inside and outside. A ring of force density ``f = f_r e
 ``dl = a du`` the meridian arc length, alpha the component of the velocity at x0, beta that of the
 force at x. ``f`` is the force exerted BY the fluid ON the membrane (the membrane pushes the fluid
 with ``q = -f``), so with ``q`` the formula reads ``u = S[q] = (1/(8 pi mu_b)) ∫ G q dS``, S positive.
+Example: on a sphere of radius a, q = F e_z / (4 pi a^2) gives u = F / (6 pi mu_b a) e_z (Stokes
+drag; with f = -q the sign flips). The seed prints the 2D Stokeslet -delta ln r + x x / r^2,
+which is not the kernel of an axisymmetric 3D flow.
 M is the 3D Stokeslet ``S_ij = delta_ij/|xh| + xh_i xh_j/|xh|^3`` (xh = x - x0) integrated over the
 azimuth of the source point, ``M_ab = r ∫_0^{2 pi} e_a(0) . S(xh(phi)) . e_b(phi) dphi``
 (Pozrikidis 1992, section 2.4, gives the same result in other notation). With phi = pi - 2t,
@@ -32,7 +35,8 @@ Singular quadrature
 -------------------
 The velocity is needed at target points u0 (Gauss points of the outer rule). Sources on spans at
 least two spans away from the target's span use the same Gauss rule as the targets, so that
-reciprocity gives half of those kernel values for free. The target's own
+reciprocity (r0 M_ab(x, x0) = r M_ba(x0, x)) makes that block of A exactly symmetric and halves
+its kernel evaluations. The target's own
 span is split at u0 and, with the two neighbouring spans, integrated by a tanh-sinh
 (double-exponential) rule on each piece: it clusters nodes at the piece ends, so the logarithmic
 singularity at u0 (and its near presence at the neighbour spans' ends) costs only exponentially
@@ -43,13 +47,20 @@ Matrices (traction space = the same B-splines as the velocity, both components; 
 ``[r-component 0..n-1, z-component 0..n-1]`` as for control points):
 
 * ``A_{(a j), (b k)} = (1/(8 pi mu_b)) ∫ N_j(x0) ∫ M_ab(x, x0) N_k(x) dl(x) dS(x0)``, the Galerkin
-  single layer for ``q = sum_k Q_k N_k`` (symmetric positive definite up to quadrature error);
+  single layer for ``q = sum_k Q_k N_k``: symmetric up to the near-field quadrature error and
+  positive SEMI-definite: ``S[n] = 0`` (incompressibility), so A has one eigenvalue at
+  discretisation-error level (see :func:`bulk_damping`, which deflates it);
 * ``C_{(a i), (b k)} = delta_ab ∫ N_i N_k dS`` the coupling (mass) matrix;
 * the bulk damping ``D_st = C A^-1 C^T``: Galerkin ``C^T Pdot = A Q`` gives the traction on the
   fluid, ``C Q = D_st Pdot`` its generalised force on the control points, and the power
   ``∫ q . v dS = Pdot^T D_st Pdot`` is the dissipation ``2 mu_b ∫ D:D dV``, so
   ``W = Pdot^T D_st Pdot / 2 = mu_b ∫ D:D dV`` (PHYSICS.md). The seed's A has the opposite sign
   (it uses f, the fluid's force on the membrane); ours is positive.
+
+Sphere check (:func:`sphere_block`, from Lamb's solution): on the axisymmetric harmonics
+(P_l e_r, dP_l/dth e_th), l >= 1, S acts as
+``a / (mu_b (2l-1)(2l+1)(2l+3)) [[2l(l+1), 3l(l+1)], [3, 2l^2+2l+3]]``.
+Cost (2 cores, shared): A and C at 64 cubic elements ~20-30 ms (``assembly_times``).
 """
 from __future__ import annotations
 
