@@ -318,6 +318,29 @@ def test_damping_power_of_sphere_harmonics():
     assert errs[-1] < 1e-6 and errs[2] < errs[1] < errs[0]
 
 
+def spheroid_drag_error(elements, aspect):
+    """Exact prolate spheroid (semi-axes c = 1 along z, a = 1/aspect): Pdot = U e_z gives
+    Pdot^T D_st Pdot = F U with the axial drag F = 16 pi mu_b U c e^3 / ((1 + e^2) L - 2 e),
+    L = ln((1 + e)/(1 - e)), e^2 = 1 - a^2/c^2 (Chwang & Wu, J. Fluid Mech. 67, 787 (1975);
+    6 pi mu_b a U as e -> 0). Returns the relative error."""
+    c, a = 1.0, 1.0 / aspect
+
+    def curve(u):
+        return a * np.sin(np.pi * u), -c * np.cos(np.pi * u), a * np.pi * np.cos(np.pi * u), c * np.pi * np.sin(np.pi * u)
+
+    e = np.sqrt(1 - (a / c) ** 2)
+    F = 16 * np.pi * c * e**3 / ((1 + e**2) * np.log((1 + e) / (1 - e)) - 2 * e)
+    b = SplineBasis(elements, 3)
+    D = St.bulk_damping(St.SingleLayer(b), curve=curve)
+    ez = np.concatenate([np.zeros(b.n), np.ones(b.n)])
+    return abs(ez @ D @ ez / F - 1)
+
+
+def test_prolate_spheroid_drag():
+    errs = [spheroid_drag_error(E, 4.0) for E in (8, 16, 32)]
+    assert errs[-1] < 1e-11 and errs[2] < errs[1] < errs[0]
+
+
 # ---------------------------------------------------------------------------- slow studies
 @pytest.mark.slow
 def test_study_tables():
@@ -327,6 +350,9 @@ def test_study_tables():
         g = galerkin_errors(E)
         print(f"{E:8d}  {translation_error_pointwise(E):.2e}  {block_error_pointwise(E):.2e}  "
               f"{g[0]:.2e}  {g[1]:.2e}  {g[2]:.2e}  {damping_power_errors(E):.2e}")
+    print("elements  prolate drag error (aspect 2, aspect 4)")
+    for E in (8, 16, 32, 64):
+        print(f"{E:8d}  {spheroid_drag_error(E, 2.0):.2e}  {spheroid_drag_error(E, 4.0):.2e}")
     print("nouter = 8 (pointwise translation, blocks):")
     for E in (4, 8, 16, 32):
         print(f"{E:8d}  {translation_error_pointwise(E, 8):.2e}  {block_error_pointwise(E, nouter=8):.2e}")
