@@ -268,7 +268,7 @@ class SingleLayer:
             return full[:, :, cols].reshape(2, *refs.shape, p + 1)
 
         tgt = np.stack([local(e, self._outer[0]) for e in range(E)], axis=1)
-        far = np.stack([local(e, self._far[0]) for e in range(E)], axis=1)
+        far = tgt  # the far sources share the targets' rule
         near = np.zeros((2, E, self.nouter, off.size, p + 1))
         for e in range(E):
             for o in (-1, 0, 1):
@@ -414,7 +414,7 @@ class SingleLayer:
                                                          + np.arange(p + 1)[None, None, None, None, None, :])
         shape = (E, p + 1, 2, 2, 3, p + 1)
         near = (np.broadcast_to(rows, shape) * (2 * n) + np.broadcast_to(cols, shape)).ravel()
-        return None, far, near
+        return None, far, near  # (row-only slot unused)
 
     def coupling(self, P=None, curve=None) -> np.ndarray:
         """(2n, 2n) coupling C = blockdiag(∫ N_i N_k dS, same) with the outer rule."""
