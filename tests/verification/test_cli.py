@@ -44,8 +44,8 @@ def test_impossible_input_exits_2_with_one_line(argv, needle, capsys):
 
 
 def test_non_convergence_is_reported(capsys):
-    """Too coarse a mesh for this shape: Newton does not converge; exit 1, converged false."""
-    code = main(["equilibrium", "--reduced-volume", "0.8", "--elements", "4", "--degree", "5",
-                 "--json"])
+    """Too coarse a mesh for a stomatocyte: the branch is not reached; exit 1, converged false."""
+    code = main(["equilibrium", "--branch", "stomatocyte", "--reduced-volume", "0.55",
+                 "--elements", "4", "--json"])
     d = json.loads(capsys.readouterr().out)
     assert code == 1 and d["converged"] is False
