@@ -459,12 +459,12 @@ class Radau(Integrator):
                   [(16 - S6) / 36, (16 + S6) / 36, 1 / 9]])
     G = 1.0 / (3 + 3 ** (2 / 3) - 3 ** (1 / 3))
     E = np.array([-13 - 7 * S6, -13 + 7 * S6, -1.0]) / 3
-    newton_rtol = 1e-3
-    newton_maxiter = 10
+    newton_maxiter = 8
     max_ratio = 5.0
 
     def __init__(self, *args, **kwargs):
         self.J = None
+        self.Z_prev = None
         super().__init__(*args, **kwargs)
 
     @property
@@ -475,22 +475,52 @@ class Radau(Integrator):
         self.njev += 1
         self.J = fd_jacobian(self.eval, t, y, self.f)
 
+    def _guess(self, h):
+        """Starting stages: the previous step's collocation polynomial Q(s) = sum_k a_k s^k
+        (Q(0) = 0, Q(c_i) = Z_i, s = time / h_old) extrapolated to the new nodes."""
+        if self.Z_prev is None:
+            return None
+        Zp, hp = self.Z_prev
+        V = self.C[:, None] ** np.arange(1, 4)[None, :]
+        a = np.linalg.solve(V, Zp)  # (3, n)
+        s = 1.0 + self.C * h / hp
+        return (s[:, None] ** np.arange(1, 4)[None, :]) @ a - Zp[2]
+
     def _newton(self, t, y, h, scale):
+        """Simplified Newton on the stage equations. Adaptive runs stop when the estimated
+        remaining error rate/(1 - rate) |dZ| (scaled RMS norm, rate = contraction of
+        successive updates) is below ``newton_tol`` = max(10 eps / rtol, min(0.03, rtol^0.5))
+        (Hairer & Wanner IV.8), and give up early when the contraction predicts no convergence
+        within the iteration budget; fixed-step runs iterate to |dZ| <= 1e-13 (1 + |y|)."""
         n = y.size
         lu = lu_factor(np.eye(3 * n) - h * np.kron(self.A, self.J))
-        Z = np.zeros((3, n))
-        for _ in range(self.newton_maxiter):
+        Z = self._guess(h) if self.adaptive else None
+        Z = np.zeros((3, n)) if Z is None else Z
+        tol = max(10 * EPS / self.rtol, min(0.03, self.rtol ** 0.5))
+        old = None
+        for k in range(self.newton_maxiter if self.adaptive else 4 * self.newton_maxiter):
             Fz = np.array([self.eval(t + c * h, y + z) for c, z in zip(self.C, Z)])
             res = h * (self.A @ Fz) - Z
             dZ = lu_solve(lu, res.ravel()).reshape(3, n)
             Z = Z + dZ
             if not np.all(np.isfinite(Z)):
                 break
-            if self.adaptive:
-                if rms_norm(dZ, scale) <= self.newton_rtol:
+            if not self.adaptive:
+                if np.abs(dZ).max() <= 1e-13 * (1.0 + np.abs(y).max()):
                     return True, Z
-            elif np.abs(dZ).max() <= 1e-13 * (1.0 + np.abs(y).max()):
+                continue
+            norm = rms_norm(dZ, scale)
+            if norm == 0.0:
                 return True, Z
+            rate = None if old is None else norm / old
+            if rate is not None:
+                if rate >= 1.0 or rate ** (self.newton_maxiter - k) / (1 - rate) * norm > tol:
+                    break
+                if rate / (1 - rate) * norm < tol:
+                    return True, Z
+            elif norm < 1e-3 * tol:
+                return True, Z
+            old = norm
         return False, Z
 
     def _attempt(self, t, y, h):
@@ -519,6 +549,7 @@ class Radau(Integrator):
         if not ok:
             return False, t, y, h * factor, ""
         self.f = self.eval(t + h, y_new)
+        self.Z_prev = (Z, h)
         return True, t + h, y_new, h * factor, ""
 
 
