@@ -20,8 +20,17 @@ pole-regular velocities (P += G alpha, G = T T^+ grad c, T = pole map), to round
 before the projection is recorded per step. Under membrane viscosity the local inextensibility is
 enforced on the velocity only (its distribution is not projected).
 
+Mesh motion: ``[discretization] mesh = "material"`` (default) integrates the physical control
+point velocity; ``"normal"`` is an arbitrary Lagrangian-Eulerian option (:func:`mesh_velocity`):
+the control points move with the normal part of the physical velocity only. The membrane fluid
+is incompressible and uniform, so the shape alone is the state and the mesh may slide; the
+energy identity then holds to the discretisation's reparametrisation error, not to round-off.
+
 Stopping: ``until`` seconds, or "equilibrium": the relative change of e over one output interval
-falls below ``energy_tol``. Output times are hit exactly (the step is shortened to land on them).
+falls below ``energy_tol``; a run so stopped whose shape is not stationary
+(:func:`stationarity_residual` above :data:`STALL_RATIO` of its initial value) is reported as
+"stalled". ``max_steps`` and ``max_wall`` end a run as failed. Output times are hit exactly
+(the step is shortened to land on them).
 
 Outputs in ``out`` (default ``runs/<name>``):
 
