@@ -459,8 +459,14 @@ class Radau(Integrator):
                   [(16 - S6) / 36, (16 + S6) / 36, 1 / 9]])
     G = 1.0 / (3 + 3 ** (2 / 3) - 3 ** (1 / 3))
     E = np.array([-13 - 7 * S6, -13 + 7 * S6, -1.0]) / 3
-    newton_maxiter = 8
+    newton_maxiter = 10
     max_ratio = 5.0
+    #: start Newton from the extrapolated collocation polynomial (else from Z = 0)
+    use_guess = True
+    #: "simple" (default): stop at |dZ| <= 1e-3 in the scaled RMS norm; "rate": Hairer-Wanner
+    #: stopping on the contraction rate. Measured on pear-l2-free: simple + guess 411 steps,
+    #: 20 s; rate + guess 2529 steps, 5260 rejected, 146 s (early give-ups)
+    newton_stop = "simple"
 
     def __init__(self, *args, **kwargs):
         self.J = None
@@ -487,14 +493,14 @@ class Radau(Integrator):
         return (s[:, None] ** np.arange(1, 4)[None, :]) @ a - Zp[2]
 
     def _newton(self, t, y, h, scale):
-        """Simplified Newton on the stage equations. Adaptive runs stop when the estimated
-        remaining error rate/(1 - rate) |dZ| (scaled RMS norm, rate = contraction of
-        successive updates) is below ``newton_tol`` = max(10 eps / rtol, min(0.03, rtol^0.5))
-        (Hairer & Wanner IV.8), and give up early when the contraction predicts no convergence
-        within the iteration budget; fixed-step runs iterate to |dZ| <= 1e-13 (1 + |y|)."""
+        """Simplified Newton on the stage equations (see ``newton_stop``; with "rate" the
+        estimated remaining error rate/(1 - rate) |dZ| must fall below
+        max(10 eps / rtol, min(0.03, rtol^0.5)), Hairer & Wanner IV.8, with an early give-up when
+        the contraction predicts no convergence); fixed-step runs iterate to
+        |dZ| <= 1e-13 (1 + |y|)."""
         n = y.size
         lu = lu_factor(np.eye(3 * n) - h * np.kron(self.A, self.J))
-        Z = self._guess(h) if self.adaptive else None
+        Z = self._guess(h) if (self.adaptive and self.use_guess) else None
         Z = np.zeros((3, n)) if Z is None else Z
         tol = max(10 * EPS / self.rtol, min(0.03, self.rtol ** 0.5))
         old = None
@@ -512,6 +518,10 @@ class Radau(Integrator):
             norm = rms_norm(dZ, scale)
             if norm == 0.0:
                 return True, Z
+            if self.newton_stop == "simple":
+                if norm <= 1e-3:
+                    return True, Z
+                continue
             rate = None if old is None else norm / old
             if rate is not None:
                 if rate >= 1.0 or rate ** (self.newton_maxiter - k) / (1 - rate) * norm > tol:
