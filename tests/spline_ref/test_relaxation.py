@@ -164,10 +164,11 @@ def test_mesh_velocity_keeps_the_normal_velocity():
 
 
 # shipped scenes that run to equilibrium, with the branch they end on. Measured (radau,
-# rtol 1e-8, 24 elements, degree 5): energy identity per output interval 8.1e-8 (oblate-l2),
-# 5.0e-7 (oblate-membrane), 2.5e-7 (pear-l2), 1.8e-7 (pear-membrane), 3.0e-7
-# (pear-membrane-free), 5.8e-5 (pear-l2-free: fails the 1e-6 acceptance, see the xfail);
-# area and volume errors after projection <= 3.3e-16.
+# rtol 1e-8, 24 elements, degree 5): energy identity per output interval 1.0e-7 (oblate-l2),
+# 1.9e-7 (oblate-membrane), 1.0e-7 (pear-l2), 7.9e-8 (pear-membrane), 1.5e-7
+# (pear-membrane-free), 2.1e-4 (pear-l2-free, in its last intervals: fails the 1e-6
+# acceptance, see the xfail); area and volume errors after projection <= 3.3e-16;
+# stationarity residual at the end <= 5.5e-4 of its initial value.
 SHIPPED_FINISHING = {
     "oblate-l2": "sphere", "oblate-membrane": "sphere", "pear-l2": "prolate",
     "pear-membrane": "prolate", "pear-membrane-free": "sphere",
@@ -189,7 +190,7 @@ def test_shipped_scene_runs_to_equilibrium(name, tmp_path):
         assert s["volume_error"] < 1e-10
     assert s["final_energy"] < s["initial_energy"]
     if name == "pear-l2-free":
-        pytest.xfail("identity per interval measured 5.8e-5 (tail intervals, 719 rejected steps)")
+        pytest.xfail("identity per interval measured 2.1e-4 (in the last output intervals)")
     assert s["energy_identity_error"] < 1e-6
 
 
