@@ -40,7 +40,8 @@ Outputs in ``out`` (default ``runs/<name>``):
   reduced), ``step_times_s``, ``step_sizes_s``, ``drift_area``, ``drift_volume`` (relative
   errors before each projection), ``knots``, ``degree``;
 * ``summary.json`` (also returned): status ("finished", "stalled" when the energy criterion
-  stopped a run whose shape is not stationary (:data:`STALL_RATIO`), or the failure), message, final_energy,
+  stopped a run whose shape is not stationary (:data:`STALL_RATIO`), or the failure), message,
+  final_energy,
   relaxation_time (s), energy_identity_error, area_error, volume_error, steps, rejected, nfev,
   njev, seconds (wall) and more, see :func:`run`.
 
@@ -372,10 +373,14 @@ def _run(sc: Scene, out, quiet) -> dict:
     summary.update({
         "status": status, "message": message,
         "final_energy": float(E[-1]), "initial_energy": float(E[0]),
-        "relaxation_time": None if fit["tau"] is None else fit["tau"] * tau,
-        "relaxation_time_reduced": fit["tau"],
+        # only a run that relaxed has a relaxation time; the fit of a stalled or failed run is
+        # kept in relaxation_fit
+        "relaxation_time": (fit["tau"] * tau if fit["tau"] is not None and status == "finished"
+                            else None),
+        "relaxation_time_reduced": fit["tau"] if status == "finished" else None,
         "relaxation_time_kind": "energy decay time tau_E of e - e_inf (amplitude tau = 2 tau_E)",
         "relaxation_fit": {**{k: v for k, v in fit.items() if k != "tau"},
+                           "tau_reduced": fit["tau"],
                            "window_rule": "(e - e_inf)/(e_0 - e_inf) in [1e-6, 1e-2]",
                            "residual_kind": "RMS of log(e - e_inf) about the line"},
         "t_end_s": float(T[-1] * tau), "t_end_reduced": float(T[-1]),

@@ -142,7 +142,8 @@ def test_tableaux_are_consistent(method):
 ])
 def test_orders_on_a_nonlinear_ode(method, order, hs):
     """Fixed steps on the logistic equation; measured orders rk23 3.04/3.02, rk45 5.47/4.92
-    (at h 0.2..0.05), cash-karp 5.6/5.2, dop853 8.1/7.7 (h 0.5..0.125), bdf2 1.97/1.99, radau 4.97/4.99."""
+    (at h 0.2..0.05), cash-karp 5.6/5.2, dop853 8.1/7.7 (h 0.5..0.125), bdf2 1.97/1.99,
+    radau 4.97/4.99."""
     errs = []
     for h in hs:
         res = solve(logistic, (0.0, 4.0), YL, method=method, h=h)

@@ -1,4 +1,5 @@
-"""Scene files: defaults, the issue's example, and the error catalogue (each error names its key)."""
+"""Scene files: defaults, the issue's example, and the error catalogue (each error names its
+key)."""
 import dataclasses
 
 import pytest
