@@ -812,6 +812,7 @@ def _pear_push(curve, v, c0, penalty, base, tol):
         return sol, its
     x, mult = sol.x, sol.multipliers
     best = sol
+    direction = 1.0  # fixed by the first offset that converges
     for off in np.linspace(0.01, 0.3, 30):
         for sign in (1.0, -1.0) if off == 0.01 else (direction,):
             cl = base + [cons.asymmetry(sign * off, S0)]

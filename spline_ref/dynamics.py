@@ -59,7 +59,7 @@ from numpy.polynomial import legendre
 from . import functionals as F
 from .basis import SplineBasis
 from .constraints import pole_map, pole_rows
-from .dissipation import _check_names, damping, rows, velocity_jet
+from .dissipation import _check_names, damping, rows
 from .geometry import Geometry
 from .shapes import fit_curve, spheroid
 

@@ -369,7 +369,7 @@ class SingleLayer:
     def matrix(self, P=None, curve=None, mu_b: float = 1.0) -> np.ndarray:
         """(2n, 2n) Galerkin single layer A (module docstring); not symmetrised."""
         b = self.basis
-        E, p, n = b.elements, b.degree, b.n
+        n = b.n
         geo = self._geometry(P, curve)
         tgt, _, near, span, valid = self._tables
         (r0, z0, a0), _, (rn, zn, an) = geo

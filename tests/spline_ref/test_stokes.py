@@ -3,7 +3,6 @@ Stokeslet, the singular quadrature against adaptive quad, the sphere identities 
 the 2x2 blocks of the vector harmonics from Lamb's solution), symmetry of A and the bulk damping.
 
 Tolerances are set from the measured tables printed by the slow studies (``-m slow -s``)."""
-import time
 
 import numpy as np
 import pytest
