@@ -8,23 +8,9 @@ from spline_ref.basis import SplineBasis
 from spline_ref.constraints import pole_map
 from spline_ref.geometry import Geometry
 from spline_ref.shapes import spheroid
+from spline_ref.testing import wobbly_curve, random_velocity
 
 
-def wobbly_curve(basis, seed=0):
-    rng = np.random.default_rng(seed)
-    g = basis.greville()
-    th = np.pi * (g + 0.08 * np.sin(2 * np.pi * g))
-    r = 0.9 * np.sin(th) * (1 + 0.05 * rng.standard_normal(g.size))
-    z = -1.3 * np.cos(th) + 0.03 * rng.standard_normal(g.size)
-    r[0] = r[-1] = 0.0
-    return np.concatenate([r, z])
-
-
-def random_velocity(n, seed=3):
-    """Random velocity that keeps the poles regular (rdot = 0 and zdot' = 0 at the poles)."""
-    rng = np.random.default_rng(seed)
-    T = pole_map(n, fix_translation=False)
-    return T @ rng.standard_normal(T.shape[1])
 
 
 def pointwise(basis, P, V, u):

@@ -6,6 +6,7 @@ import pytest
 from spline_ref import functionals as F
 from spline_ref.basis import SplineBasis
 from spline_ref.geometry import Geometry
+from spline_ref.testing import wobbly_curve
 
 FUNCTIONALS = {
     "area": F.area(),
@@ -20,16 +21,6 @@ FUNCTIONALS = {
 
 
 
-
-def wobbly_curve(basis, seed=0):
-    """A generic admissible curve: a perturbed, non-uniformly parametrised ellipse."""
-    rng = np.random.default_rng(seed)
-    g = basis.greville()
-    th = np.pi * (g + 0.08 * np.sin(2 * np.pi * g))
-    r = 0.9 * np.sin(th) * (1 + 0.05 * rng.standard_normal(g.size))
-    z = -1.3 * np.cos(th) + 0.03 * rng.standard_normal(g.size)
-    r[0] = r[-1] = 0.0
-    return np.concatenate([r, z])
 
 
 @pytest.mark.parametrize("degree", [3, 4, 5])
