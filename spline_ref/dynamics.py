@@ -183,9 +183,29 @@ def unit_sphere(basis: SplineBasis) -> np.ndarray:
     return P
 
 
-def reference_rate(l, dissipation=("l2",), tension=0.0, kappa=1.0, R0=1.0, mu_hat=1.0, mu=1.0):
-    """Amplitude relaxation rate of mode l of the sphere (module docstring), 1/time."""
-    names = _check_names(dissipation)
+def _split_stokes(dissipation):
+    """(membrane-level names, bool stokes): the bulk term is handled by spline_ref.stokes."""
+    if isinstance(dissipation, str):
+        dissipation = [d.strip() for d in dissipation.split(",") if d.strip()]
+    names = tuple(dissipation)
+    rest = tuple(d for d in names if d != "stokes")
+    return (_check_names(rest) if rest else ()), ("stokes" in names)
+
+
+def reference_rate(l, dissipation=("l2",), tension=0.0, kappa=1.0, R0=1.0, mu_hat=1.0, mu=1.0,
+                   mu_b=1.0):
+    """Amplitude relaxation rate of mode l of the sphere (module docstring), 1/time.
+
+    The frictions of the terms add (all act on the same inextensible velocity field). The bulk
+    friction (equal viscosity mu_b inside and outside) follows from the single layer on the
+    sphere (Lamb's solution, the 2x2 blocks in :mod:`spline_ref.stokes`) with the tangential
+    velocity slaved to the normal one by inextensibility, u_t = 2 u_n / (l (l + 1)):
+    D_bulk = mu_b R0^3 (2l + 1)(2l^2 + 2l - 1) / (l (l + 1)), so that bulk fluid alone gives
+    gamma_l = kappa (l-1)(l+2) l(l+1) [l(l+1) + sigma R0^2/kappa] / (mu_b R0^3 (2l+1)(2l^2+2l-1)),
+    the quasi-spherical result (Milner & Safran, Phys. Rev. A 36, 4371 (1987); Seifert,
+    Adv. Phys. 46, 13 (1997)).
+    """
+    names, stokes = _split_stokes(dissipation)
     l = np.asarray(l, dtype=float)
     K = (l - 1) * (l + 2) * (kappa * l * (l + 1) + tension * R0**2)
     D = 0.0
@@ -193,6 +213,8 @@ def reference_rate(l, dissipation=("l2",), tension=0.0, kappa=1.0, R0=1.0, mu_ha
         D = D + mu_hat * R0**4
     if "membrane" in names:
         D = D + 4.0 * mu * R0**2 * (l - 1) * (l + 2) / (l * (l + 1))
+    if stokes:
+        D = D + mu_b * R0**3 * (2 * l + 1) * (2 * l * l + 2 * l - 1) / (l * (l + 1))
     return K / D
 
 
@@ -217,7 +239,7 @@ def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, 
     t0 = time.perf_counter()
     if scene is not None:
         raise ValueError("scene files are not supported by spline_ref.dynamics.modes yet")
-    names = _check_names(dissipation)
+    names, stokes = _split_stokes(dissipation)
     elements = DEFAULT_ELEMENTS if elements is None else int(elements)
     degree = DEFAULT_DEGREE if degree is None else int(degree)
     lmax = int(lmax)
@@ -236,8 +258,19 @@ def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, 
     geom = Geometry(basis, P)
     K = (F.energy().hessian(geom) + tension * F.area().hessian(geom)
          - 2.0 * tension * F.volume().hessian(geom))
-    D = damping(geom, names, mu_tilde=mu_tilde)
-    L = constraint_matrix(geom, names, drop=drop)
+    if stokes:
+        from .stokes import SingleLayer, bulk_damping
+
+        D = bulk_damping(SingleLayer(basis), P)
+        if names:  # the fluid fixes the tangential motion: no artificial L2 tangential term
+            D = D + damping(geom, names, mu_tilde=0.0 if mu_tilde is None else mu_tilde)
+        # an inextensible membrane in the fluid: local inextensibility (which implies volume
+        # conservation on the sphere), no translation constraint (the fluid holds the vesicle)
+        L = np.concatenate([pole_rows(basis.n).T,
+                            inextensibility(geom, pressure_basis(basis, drop))], axis=1)
+    else:
+        D = damping(geom, names, mu_tilde=mu_tilde)
+        L = constraint_matrix(geom, names, drop=drop)
     Z = admissible_velocities(L)
     Kz, Dz = Z.T @ K @ Z, Z.T @ D @ Z
     gam, X = eigh(0.5 * (Kz + Kz.T), 0.5 * (Dz + Dz.T))
@@ -257,19 +290,19 @@ def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, 
         k = int(np.argmax(share[:, l]))
         rates[str(l)] = float(gam[k])
         purity[str(l)] = float(share[k, l])
-        ref = float(reference_rate(l, names, tension))
+        ref = float(reference_rate(l, names + (("stokes",) if stokes else ()), tension))
         errors[str(l)] = float(abs(gam[k] - ref) / abs(ref))
     return {
         "solver": "spline",
         "rates": rates,
-        "reference": {str(l): float(reference_rate(l, names, tension))
-                      for l in range(2, lmax + 1)},
+        "reference": {str(l): float(reference_rate(l, names + (("stokes",) if stokes else ()),
+                                                   tension)) for l in range(2, lmax + 1)},
         "relative_error": errors,
         "purity": purity,
         "elements": elements,
         "degree": degree,
-        "pressure_degree": degree - drop if "membrane" in names else None,
-        "dissipation": list(names),
+        "pressure_degree": degree - drop if ("membrane" in names or stokes) else None,
+        "dissipation": list(names) + (["stokes"] if stokes else []),
         "tension": tension,
         "pressure": 2.0 * tension,
         "rate_units": "amplitude rate, kappa/(mu R0^2) (membrane) or kappa/(mu_hat R0^4) (l2)",

@@ -130,8 +130,11 @@ SPHERE_TOL = 1e-6  # brief's acceptance; measured max over l = 2..8 at 48 elemen
 
 
 @pytest.mark.parametrize("tension", [0.0, 3.0, -1.5])
-@pytest.mark.parametrize("dissipation", [["l2"], ["membrane"], ["l2", "membrane"]])
+@pytest.mark.parametrize("dissipation", [["l2"], ["membrane"], ["l2", "membrane"], ["stokes"],
+                                         ["stokes", "membrane"], ["stokes", "l2", "membrane"]])
 def test_sphere_rates(dissipation, tension):
+    """Bulk fluid (equal viscosities, inextensible membrane): measured max error over l = 2..8 at
+    48 elements 6.7e-9 (sigma = 3), 7.0e-9 with l2 and membrane added (sigma = -1.5)."""
     d = Dy.modes(dissipation, tension=tension, lmax=8, elements=48, degree=5)
     assert list(d["rates"]) == [str(l) for l in range(2, 9)]
     for l in range(2, 9):
@@ -164,11 +167,16 @@ def test_reference_rates_closed_forms():
     np.testing.assert_allclose(Dy.reference_rate(l, ["membrane"]), l**2 * (l + 1) ** 2 / 4)
     both = 1 / (1 / Dy.reference_rate(l, ["l2"], 2.0) + 1 / Dy.reference_rate(l, ["membrane"], 2.0))
     np.testing.assert_allclose(Dy.reference_rate(l, ["l2", "membrane"], 2.0), both)
+    # Milner & Safran (1987) / Seifert (1997), equal viscosities, sigma in kappa / R0^2
+    sig = 2.0
+    ms = (l - 1) * (l + 2) * l * (l + 1) * (l * (l + 1) + sig) / ((2 * l + 1) * (2 * l**2 + 2 * l - 1))
+    np.testing.assert_allclose(Dy.reference_rate(l, ["stokes"], sig), ms)
+    both = 1 / (1 / ms + 1 / Dy.reference_rate(l, ["membrane"], sig))
+    np.testing.assert_allclose(Dy.reference_rate(l, ["stokes", "membrane"], sig), both)
 
 
 @pytest.mark.parametrize("kwargs,match", [
     (dict(dissipation=["viscous"]), "unknown dissipation"),
-    (dict(dissipation=["stokes"]), "stokes"),
     (dict(dissipation=["l2"], scene="a.toml"), "scene"),
     (dict(dissipation=["l2"], lmax=1), "lmax"),
     (dict(dissipation=["l2"], lmax=12, elements=8), "elements"),
@@ -190,7 +198,13 @@ def test_cli_modes(capsys):
     for l in range(2, 6):
         ref = Dy.reference_rate(l, ["l2", "membrane"], 1.0)
         assert abs(d["rates"][str(l)] - ref) < 1e-5 * ref
-    assert main(["modes", "--solver", "spline", "--dissipation", "stokes"]) == 2
+    assert main(["modes", "--solver", "spline", "--dissipation", "stokes", "--lmax", "4",
+                 "--elements", "32", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["dissipation"] == ["stokes"]
+    for l in range(2, 5):
+        assert abs(d["rates"][str(l)] - Dy.reference_rate(l, ["stokes"])) < 1e-6 * d["rates"][str(l)]
+    assert main(["modes", "--solver", "spline", "--dissipation", "viscous"]) == 2
 
 
 def test_perturbed_sphere_and_its_legendre_amplitudes():
