@@ -21,7 +21,7 @@ from .geometry import Geometry
 
 def minimise(solver, x, constraints, lam=None, beta=1e-3, ctol=1e-9, outer=30, gtol=1e-9):
     """Augmented-Lagrangian minimisation. Returns (x, kkt_multipliers, info dict)."""
-    from .statics import KKTInfo, _valid
+    from .statics import KKTInfo, _valid, lagrangian_hessian
 
     basis, T, penalty = solver.basis, solver.T, solver.penalty
     A = solver.A
@@ -48,7 +48,7 @@ def minimise(solver, x, constraints, lam=None, beta=1e-3, ctol=1e-9, outer=30, g
                 return np.inf
             geom, val, _ = p
             for i, c in enumerate(constraints):
-                ci = c.parts(geom, second=False)[0]
+                ci = c.parts(geom)[0]
                 val += ci * ci / (2 * beta) - lam_al[i] * ci
             return val
 
@@ -59,7 +59,7 @@ def minimise(solver, x, constraints, lam=None, beta=1e-3, ctol=1e-9, outer=30, g
             geom, _, d1 = p
             g = F.assemble_vector(geom, d1)
             for i, c in enumerate(constraints):
-                ci, gi, _ = c.parts(geom, second=False)
+                ci, gi = c.parts(geom)
                 g = g + (ci / beta - lam_al[i]) * gi
             return T.T @ g
 
@@ -68,13 +68,10 @@ def minimise(solver, x, constraints, lam=None, beta=1e-3, ctol=1e-9, outer=30, g
             if p is None:
                 return np.eye(T.shape[1])
             geom = p[0]
-            d2 = solver.E.second_jet_derivative(geom) + penalty * A.second_jet_derivative(geom)
-            outer_sum = 0.0
-            for i, c in enumerate(constraints):
-                ci, gi, d2c = c.parts(geom)
-                d2 = d2 + (ci / beta - lam_al[i]) * d2c
-                outer_sum = outer_sum + np.outer(gi, gi) / beta
-            H = F.assemble_matrix(geom, d2) + outer_sum
+            cg = [c.parts(geom) for c in constraints]
+            weights = [ci / beta - lam_al[i] for i, (ci, _) in enumerate(cg)]
+            H = lagrangian_hessian(geom, solver.E, A, penalty, constraints, weights)
+            H = H + sum(np.outer(gi, gi) for _, gi in cg) / beta
             return T.T @ H @ T
 
         return fun, jac, hess
@@ -87,7 +84,7 @@ def minimise(solver, x, constraints, lam=None, beta=1e-3, ctol=1e-9, outer=30, g
         x, nit = res.x, res.nit
         iterations += nit
         geom = Geometry(basis, T @ x)
-        cval = np.array([c.parts(geom, second=False)[0] for c in constraints])
+        cval = np.array([c.parts(geom)[0] for c in constraints])
         lam_al = lam_al - cval / beta
         if np.abs(cval).max() < ctol:
             break

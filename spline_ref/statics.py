@@ -57,23 +57,25 @@ class Constraint:
         self.target = float(target)
         self.linear = linear
 
-    def parts(self, geom: Geometry, second: bool = True):
-        """(value, gradient (2n,), d2c/dj2 at the quadrature points (6, 6, e, q) or None)."""
-        val, grad, d2 = -self.target, 0.0, 0.0
+    def parts(self, geom: Geometry):
+        """(value, gradient (2n,)); the Hessian enters through :func:`lagrangian_hessian`."""
+        val, grad = -self.target, 0.0
         for coef, fun in self.terms:
             f, df = fun.pointwise(geom)
             val = val + coef * (f * geom.basis.w).sum()
             grad = grad + coef * F.assemble_vector(geom, df)
-            if second:
-                d2 = d2 + coef * fun.second_jet_derivative(geom)
         if self.linear is not None:
             val += self.linear @ geom.P.ravel()
             grad = grad + self.linear
-        return val, grad, (d2 if second else None)
+        return val, grad
 
-    def all(self, geom: Geometry):
-        val, grad, d2 = self.parts(geom)
-        return val, grad, F.assemble_matrix(geom, d2)
+
+def lagrangian_hessian(geom, energy, A, penalty, constraints, weights) -> np.ndarray:
+    """(2n, 2n) Hessian of energy + penalty A + sum_i weights_i c_i (the linear parts of the
+    constraints drop out): one complex step of the summed densities, assembled once."""
+    terms = [(1.0, energy), (penalty, A)]
+    terms += [(w * coef, fun) for w, c in zip(weights, constraints) for coef, fun in c.terms]
+    return F.assemble_matrix(geom, F.combined_second_jet_derivative(geom, terms))
 
 
 def area_constraint(target=S0):
@@ -117,15 +119,13 @@ def kkt_newton(basis, T, x, constraints, energy, penalty, lam=None, tol=1e-10, m
         cv = np.empty(nc)
         G = np.empty((g.size, nc))
         for i, c in enumerate(constraints):
-            cv[i], G[:, i], _ = c.parts(geom, second=False)
+            cv[i], G[:, i] = c.parts(geom)
         res = np.concatenate([T.T @ (g + G @ lam), cv])
         if not np.all(np.isfinite(res)):
             return None
         jac = None
         if need_jac:
-            terms = [(1.0, energy), (penalty, A)]
-            terms += [(li * coef, fun) for li, c in zip(lam, constraints) for coef, fun in c.terms]
-            H = F.assemble_matrix(geom, F.combined_second_jet_derivative(geom, terms))
+            H = lagrangian_hessian(geom, energy, A, penalty, constraints, lam)
             TG = T.T @ G
             jac = np.block([[T.T @ H @ T, TG], [TG.T, np.zeros((nc, nc))]])
         return res, jac, g, G
@@ -323,13 +323,8 @@ class Solver:
         parametrisation and are ~penalty > 0)."""
         cons = [area_constraint()] + ([volume_constraint(v * S0 / 3.0)] if v < 1.0 else [])
         geom = Geometry(self.basis, self.T @ x)
-        d2 = self.E.second_jet_derivative(geom) + self.penalty * self.A.second_jet_derivative(geom)
-        G = []
-        for li, c in zip(lam, cons):
-            _, g, d2c = c.parts(geom)
-            d2 = d2 + li * d2c
-            G.append(g)
-        H = self.T.T @ F.assemble_matrix(geom, d2) @ self.T
+        G = [c.parts(geom)[1] for c in cons]
+        H = self.T.T @ lagrangian_hessian(geom, self.E, self.A, self.penalty, cons, lam) @ self.T
         TG = self.T.T @ np.array(G).T
         q, _ = np.linalg.qr(TG, mode="complete")
         Z = q[:, TG.shape[1]:]
