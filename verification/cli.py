@@ -160,7 +160,7 @@ def cmd_relax(args) -> int:
 def cmd_verify(args) -> int:
     from verification import report
 
-    return int(report.main(quick=args.quick, full=args.full, out=args.out, strict=args.strict) or 0)
+    return int(report.main_from_args(args) or 0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -205,11 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     x.set_defaults(func=cmd_relax)
 
     r = sub.add_parser("verify", help="the verification run (the package's main job)")
-    g = r.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true", help="a short run")
-    g.add_argument("--full", action="store_true", help="the long studies too")
-    r.add_argument("--out", default="verification-report", help="output directory")
-    r.add_argument("--strict", action="store_true", help="exit 1 if any claim fails")
+    from verification import report  # the report owns its options
+
+    report.add_arguments(r)
     r.set_defaults(func=cmd_verify)
     return p
 

@@ -162,3 +162,18 @@ def _plot(shapes, keys, names, path):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+# ------------------------------------------------------------------------------ command line
+def add_arguments(parser) -> None:
+    """The options of ``vesicle verify`` (the CLI delegates them to this module)."""
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true", help="a short run")
+    g.add_argument("--full", action="store_true", help="the long studies too")
+    parser.add_argument("--out", default="verification-report", help="output directory")
+    parser.add_argument("--strict", action="store_true", help="exit 1 if any claim fails")
+
+
+def main_from_args(args) -> int:
+    """``vesicle verify`` with the options of :func:`add_arguments`."""
+    return main(quick=args.quick, full=args.full, out=args.out, strict=args.strict)
