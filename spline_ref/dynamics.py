@@ -45,7 +45,7 @@ At the sphere the volume rate is parallel to the area rate (H = 2/R), so a volum
 adds nothing to the modes l >= 2 and is not imposed in :func:`modes`.
 
 The nonlinear flow: :func:`flow_velocity` solves the KKT system at one curve; :func:`relax`
-integrates it (:mod:`spline_ref.integrators`) from a P_l perturbation of the sphere and measures
+integrates it (:mod:`vesicle_common.integrators`) from a P_l perturbation of the sphere and measures
 the amplitude's decay rate and the energy identity dE/dt = -2 W along the trajectory.
 """
 from __future__ import annotations
@@ -315,23 +315,75 @@ def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, 
 
 
 # ------------------------------------------------------------------------------ the flow
+_LAYERS: dict = {}
+
+
+def single_layer(basis: SplineBasis):
+    """The :class:`spline_ref.stokes.SingleLayer` of ``basis``, built once per (elements, degree)
+    (its geometry-independent tables are reused by every step of a run)."""
+    from .stokes import SingleLayer
+
+    key = (basis.elements, basis.degree)
+    if key not in _LAYERS:
+        _LAYERS[key] = SingleLayer(basis)
+    return _LAYERS[key]
+
+
+def flow_constraints(geom: Geometry, dissipation=("l2",), volume: bool = False,
+                     drop: int = 1) -> np.ndarray:
+    """(2n, m) L of the flow. Without bulk fluid: :func:`constraint_matrix`. With ``stokes``: the
+    poles, local inextensibility and the volume rate (always: the deflated bulk damping of
+    :func:`spline_ref.stokes.bulk_damping` needs it), and no translation column (the fluid holds
+    the vesicle)."""
+    names, stokes = _split_stokes(dissipation)
+    if not stokes:
+        return constraint_matrix(geom, names, volume=volume, drop=drop)
+    return np.concatenate([pole_rows(geom.basis.n).T,
+                           inextensibility(geom, pressure_basis(geom.basis, drop)),
+                           volume_rate(geom)[:, None]], axis=1)
+
+
+def flow_damping(basis: SplineBasis, geom: Geometry, P, dissipation=("l2",), mu_hat: float = 1.0,
+                 mu_tilde=None, mu: float = 1.0, mu_b: float = 1.0) -> np.ndarray:
+    """(2n, 2n) D of the flow: :func:`spline_ref.dissipation.damping` of the membrane-level terms
+    plus, with ``stokes``, the bulk damping (the fluid fixes the tangential motion, so no
+    artificial L2 tangential term unless ``mu_tilde`` is given)."""
+    names, stokes = _split_stokes(dissipation)
+    if not stokes:
+        return damping(geom, names, mu_hat=mu_hat, mu_tilde=mu_tilde, mu=mu)
+    from .stokes import bulk_damping
+
+    D = bulk_damping(single_layer(basis), P, mu_b=mu_b)
+    if names:
+        D = D + damping(geom, names, mu_hat=mu_hat, mu_tilde=0.0 if mu_tilde is None else mu_tilde,
+                        mu=mu)
+    return D
+
+
 def flow_velocity(basis: SplineBasis, P, dissipation=("l2",), C0: float = 0.0, kappa: float = 1.0,
                   volume: bool = False, drop: int = 1, mu_hat: float = 1.0, mu_tilde=None,
-                  mu: float = 1.0):
+                  mu: float = 1.0, mu_b: float = 1.0):
     """Velocity of the constrained gradient flow at the curve P.
 
-    Solves the KKT system [[D, L], [L^T, 0]] [Pdot, lambda] = [-dE/dP, 0] (D, L of this module
-    and :mod:`spline_ref.dissipation`). Returns (Pdot (2n,), lambda (m,), W) with W the
-    dissipation potential; along the flow dE/dt = dE/dP . Pdot = -2 W.
+    Solves the KKT system [[D, L], [L^T, 0]] [Pdot, lambda] = [-dE/dP, 0] (D of
+    :func:`flow_damping`, L of :func:`flow_constraints`). ``dissipation`` may include ``stokes``
+    (bulk fluid of viscosity ``mu_b`` inside and outside). Returns (Pdot (2n,), lambda (m,), W)
+    with W the dissipation potential; along the flow dE/dt = dE/dP . Pdot = -2 W.
     """
-    names = _check_names(dissipation)
     geom = Geometry(basis, P)
     f = -F.energy(C0=C0, kappa=kappa).gradient(geom)
-    D = damping(geom, names, mu_hat=mu_hat, mu_tilde=mu_tilde, mu=mu)
-    L = constraint_matrix(geom, names, volume=volume, drop=drop)
+    D = flow_damping(basis, geom, P, dissipation, mu_hat=mu_hat, mu_tilde=mu_tilde, mu=mu,
+                     mu_b=mu_b)
+    L = flow_constraints(geom, dissipation, volume=volume, drop=drop)
     m = L.shape[1]
     A = np.block([[D, L], [L.T, np.zeros((m, m))]])
-    sol = np.linalg.solve(A, np.concatenate([f, np.zeros(m)]))
+    rhs = np.concatenate([f, np.zeros(m)])
+    try:
+        sol = np.linalg.solve(A, rhs)
+    except np.linalg.LinAlgError:
+        # dependent constraint columns (e.g. at a sphere, where the volume rate lies in the span
+        # of the local inextensibility): the velocity is still unique, the multipliers are not
+        sol = np.linalg.lstsq(A, rhs, rcond=None)[0]
     Pdot, lam = sol[: D.shape[0]], sol[D.shape[0]:]
     return Pdot, lam, 0.5 * Pdot @ D @ Pdot
 
@@ -372,7 +424,7 @@ def relax(l: int = 2, amplitude: float = 1e-3, dissipation=("l2",), elements: in
           h: float | None = None, rtol: float = 1e-8, atol: float = 1e-11,
           volume: bool = False, mu_tilde=None) -> dict:
     """Integrate the flow D Pdot + L lambda = -dE/dP, L^T Pdot = 0 from a P_l perturbation of the
-    unit sphere (kappa = 1, C0 = 0, unit viscosities) with :mod:`spline_ref.integrators`.
+    unit sphere (kappa = 1, C0 = 0, unit viscosities) with :mod:`vesicle_common.integrators`.
 
     ``t_end`` defaults to 4 / gamma_l (the linearised amplitude rate), ``h`` (fixed-step methods)
     to t_end / 200. Returns arrays t, amplitude (a_l), energy E, dissipation W at the accepted
@@ -384,7 +436,7 @@ def relax(l: int = 2, amplitude: float = 1e-3, dissipation=("l2",), elements: in
       the integral by the trapezoidal rule (vanishes as the step shrinks; the exact identity
       dE/dP . Pdot = -2 W holds at every state).
     """
-    from . import integrators
+    from vesicle_common import integrators
 
     names = _check_names(dissipation)
     if l < 2:

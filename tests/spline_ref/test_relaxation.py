@@ -8,7 +8,8 @@ import pytest
 
 from spline_ref import dynamics as Dy
 from spline_ref import relaxation as R
-from spline_ref import scenes as Sc
+from vesicle_common import scenes as Sc
+from vesicle_common import driver
 from spline_ref.basis import SplineBasis
 
 MODE = """
@@ -60,7 +61,7 @@ def test_small_mode_decays_at_the_linearised_rate(mode_run):
     # the amplitude of P_2 from the stored shapes decays as exp(-gamma t)
     basis = SplineBasis(16, 5)
     t = d["times_reduced"]
-    a2 = np.array([Dy.legendre_amplitudes(basis, P, 2)[2] for P in d["P"]])
+    a2 = np.array([Dy.legendre_amplitudes(basis, P, 2)[2] for P in d["state"]])
     sel = (a2 < 1e-2 * a2[0]) & (a2 > 1e-5 * a2[0])  # linear regime, above the integration error
     slope = np.polyfit(t[sel], np.log(a2[sel]), 1)[0]
     assert abs(-slope / gamma - 1) < 5e-4, -slope
@@ -101,7 +102,7 @@ def test_scene_file_round_trip_and_cli(tmp_path, capsys):
                 "energy_identity_error", "area_error", "volume_error"):
         assert key in on_disk
     d = np.load(tmp_path / "o" / "trajectory.npz")
-    assert d["P"].shape == (5, 2 * SplineBasis(16, 5).n)
+    assert d["state"].shape == (5, 2 * SplineBasis(16, 5).n) and d["r"].shape == (5, 201)
     np.testing.assert_allclose(d["times_s"], [0, 5e-5, 1e-4, 1.5e-4, 2e-4], rtol=1e-12, atol=1e-18)
     from verification.cli import main
 
@@ -110,18 +111,18 @@ def test_scene_file_round_trip_and_cli(tmp_path, capsys):
     printed = json.loads(capsys.readouterr().out)
     assert printed["status"] == "finished" and printed["steps"] == s["steps"]
     bad = tmp_path / "bad.toml"
-    bad.write_text('[physics]\ndissipation = ["stokes"]\n')
+    bad.write_text('[physics]\ndissipation = ["stokes"]\nconstrain_volume = false\n')
     assert main(["relax", str(bad), "--solver", "spline"]) == 2
-    assert "stokes dissipation is not available yet" in capsys.readouterr().err
+    assert "contradicts the stokes dissipation" in capsys.readouterr().err
 
 
 def test_relaxation_fit_rule():
     t = np.linspace(0, 20, 401)
     e = 1 + 0.5 * np.exp(-t / 1.5)
-    fit = R.relaxation_fit(t, e)
+    fit = driver.relaxation_fit(t, e)
     assert fit["tau"] == pytest.approx(1.5, rel=1e-6) and fit["residual"] < 1e-6
     assert fit["e_inf_rule"].startswith("Aitken")
-    assert R.relaxation_fit(t[:5], e[:5])["tau"] is None
+    assert driver.relaxation_fit(t[:5], e[:5])["tau"] is None
 
 
 def test_stationarity_residual_separates_equilibria_from_other_shapes():

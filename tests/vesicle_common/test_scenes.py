@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 
-from spline_ref import scenes as Sc
+from vesicle_common import scenes as Sc
 
 EXAMPLE = """
 name = "stomatocyte-membrane"
@@ -82,8 +82,8 @@ def test_defaults_and_l2_time_unit():
      r"\[initial\] reduced_volume must lie in \(0, 1\]"),
     ("[initial]\nshape = \"equilibrium\"\nbranch = \"disc\"\nreduced_volume = 0.6",
      r"\[initial\] branch must be one of"),
-    ("[physics]\ndissipation = [\"stokes\"]", r"^the stokes dissipation is not available yet$"),
-    ("[physics]\ndissipation = [\"l2\", \"stokes\"]", r"stokes dissipation is not available"),
+    ("[physics]\ndissipation = [\"stokes\"]\nconstrain_volume = false",
+     r"constrain_volume = false contradicts the stokes dissipation"),
     ("[physics]\ndissipation = [\"friction\"]", r"\[physics\] dissipation entries must be one of"),
     ("[physics]\ndissipation = []", r"\[physics\] dissipation must be a non-empty list"),
     ("[physics]\nconstrain_volume = 1", r"\[physics\] constrain_volume must be true or false"),
@@ -117,7 +117,7 @@ def test_load_from_file(tmp_path):
 
 
 def test_scene_methods_are_integrators():
-    from spline_ref.integrators import METHODS
+    from vesicle_common.integrators import METHODS
 
     assert set(Sc.METHODS) == set(METHODS)
 

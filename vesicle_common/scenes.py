@@ -18,7 +18,7 @@ A scene file (issue 5, item 6; every table and key optional, defaults below)::
     l2_friction = 1e3                    # Pa s / m  (mu_hat)
     radius = 1e-6                        # R0, m
     [physics]
-    dissipation = ["membrane"]           # any of "l2", "membrane" ("stokes": not available yet)
+    dissipation = ["membrane"]           # any of "l2", "membrane", "stokes" (bulk fluid)
     constrain_volume = true
     c0 = 0.0                             # reduced spontaneous curvature after the quench
     [discretization]
@@ -53,7 +53,7 @@ from pathlib import Path
 SHAPES = ("sphere", "ellipsoid", "mode", "equilibrium")
 BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
 DISSIPATIONS = ("l2", "membrane", "stokes")
-#: integrator names a scene may ask for (see :mod:`spline_ref.integrators`)
+#: integrator names a scene may ask for (see :mod:`vesicle_common.integrators`)
 METHODS = ("euler", "rk4", "rk23", "rk45", "cash-karp", "dop853", "bdf2", "radau")
 FIXED_STEP = ("euler", "rk4")
 
@@ -125,11 +125,21 @@ class Scene:
 
     def viscous_time(self) -> float:
         """Time unit, s: mu R0^2 / kappa if membrane viscosity is declared, else
-        mu_hat R0^4 / kappa (L2 alone)."""
+        mu_b R0^3 / kappa if the bulk fluid is, else mu_hat R0^4 / kappa (L2 alone)."""
         m = self.material
         if "membrane" in self.physics.dissipation:
             return m.membrane_viscosity * m.radius**2 / m.kappa
+        if "stokes" in self.physics.dissipation:
+            return m.bulk_viscosity * m.radius**3 / m.kappa
         return m.l2_friction * m.radius**4 / m.kappa
+
+    def time_unit(self) -> str:
+        """The formula of :meth:`viscous_time`."""
+        if "membrane" in self.physics.dissipation:
+            return "mu R0^2 / kappa"
+        if "stokes" in self.physics.dissipation:
+            return "mu_b R0^3 / kappa"
+        return "mu_hat R0^4 / kappa"
 
 
 # --------------------------------------------------------------------------- type checks
@@ -228,8 +238,6 @@ def _physics(t) -> Physics:
             _choice("[physics] dissipation entries", x, DISSIPATIONS)
         if len(set(d)) != len(d):
             raise ValueError(f"[physics] dissipation lists an entry twice: {d!r}")
-        if "stokes" in d:
-            raise ValueError("the stokes dissipation is not available yet")
         kw["dissipation"] = tuple(d)
     if "constrain_volume" in t:
         if not isinstance(t["constrain_volume"], bool):
@@ -238,6 +246,9 @@ def _physics(t) -> Physics:
         kw["constrain_volume"] = t["constrain_volume"]
     if "c0" in t:
         kw["c0"] = _number("[physics] c0", t["c0"])
+    if "stokes" in kw.get("dissipation", ()) and kw.get("constrain_volume") is False:
+        raise ValueError("[physics] constrain_volume = false contradicts the stokes dissipation: "
+                         "an impermeable membrane in an incompressible fluid keeps its volume")
     return Physics(**kw)
 
 
@@ -317,7 +328,7 @@ def loads(text: str, default_name: str = "scene") -> Scene:
 
 
 def _scene_dir():
-    """The package data folder ``spline_ref/scene_files`` (importlib.resources; falls back to the
+    """The package data folder ``vesicle_common/scene_files`` (importlib.resources; falls back to the
     module's directory when the package is imported as a namespace, as an editable install from
     another working directory may do)."""
     from importlib.resources import files
@@ -329,7 +340,7 @@ def _scene_dir():
 
 
 def shipped() -> list[str]:
-    """Names of the scenes shipped in ``spline_ref/scene_files``."""
+    """Names of the scenes shipped in ``vesicle_common/scene_files``."""
     folder = _scene_dir()
     if not folder.is_dir():
         return []

@@ -3,7 +3,7 @@ stability, counters, failures as data."""
 import numpy as np
 import pytest
 
-from spline_ref.integrators import METHODS, solve
+from vesicle_common.integrators import METHODS, solve
 
 A = np.array([[-1.0, 2.0], [-2.0, -1.0]])  # spiral sink: exact y = e^{At} y0
 Y0 = np.array([1.0, 0.5])
@@ -196,7 +196,7 @@ def stiff_system():
 def test_radau_error_estimate_is_fourth_order_in_h():
     """One step of the embedded estimate from the same state: ratios 15.8, 16.1, 16.1 per
     halving of h (local error of the embedded 3rd-order solution ~ h^4)."""
-    from spline_ref.integrators import Radau, lu_factor, lu_solve
+    from vesicle_common.integrators import Radau, lu_factor, lu_solve
 
     est = []
     for h in (0.4, 0.2, 0.1, 0.05):
