@@ -315,20 +315,6 @@ def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, 
 
 
 # ------------------------------------------------------------------------------ the flow
-_LAYERS: dict = {}
-
-
-def single_layer(basis: SplineBasis):
-    """The :class:`spline_ref.stokes.SingleLayer` of ``basis``, built once per (elements, degree)
-    (its geometry-independent tables are reused by every step of a run)."""
-    from .stokes import SingleLayer
-
-    key = (basis.elements, basis.degree)
-    if key not in _LAYERS:
-        _LAYERS[key] = SingleLayer(basis)
-    return _LAYERS[key]
-
-
 def flow_constraints(geom: Geometry, dissipation=("l2",), volume: bool = False,
                      drop: int = 1) -> np.ndarray:
     """(2n, m) L of the flow. Without bulk fluid: :func:`constraint_matrix`. With ``stokes``: the
@@ -351,9 +337,9 @@ def flow_damping(basis: SplineBasis, geom: Geometry, P, dissipation=("l2",), mu_
     names, stokes = _split_stokes(dissipation)
     if not stokes:
         return damping(geom, names, mu_hat=mu_hat, mu_tilde=mu_tilde, mu=mu)
-    from .stokes import bulk_damping
+    from .stokes import flow_bulk_damping
 
-    D = bulk_damping(single_layer(basis), P, mu_b=mu_b)
+    D = flow_bulk_damping(basis, P, mu_b=mu_b)
     if names:
         D = D + damping(geom, names, mu_hat=mu_hat, mu_tilde=0.0 if mu_tilde is None else mu_tilde,
                         mu=mu)

@@ -535,6 +535,24 @@ def bulk_damping(layer: SingleLayer, P=None, curve=None, mu_b: float = 1.0, defl
     return (D, A, C) if return_parts else D
 
 
+_LAYERS: dict = {}
+
+
+def single_layer(basis: SplineBasis) -> SingleLayer:
+    """The :class:`SingleLayer` of ``basis``, built once per (elements, degree) so that its
+    geometry-independent tables serve every step of a run."""
+    key = (basis.elements, basis.degree)
+    if key not in _LAYERS:
+        _LAYERS[key] = SingleLayer(basis)
+    return _LAYERS[key]
+
+
+def flow_bulk_damping(basis: SplineBasis, P, mu_b: float = 1.0) -> np.ndarray:
+    """(2n, 2n) bulk damping of the curve P for the time-dependent flow
+    (:func:`spline_ref.dynamics.flow_damping`): :func:`bulk_damping` on the cached layer."""
+    return bulk_damping(single_layer(basis), P, mu_b=mu_b)
+
+
 def assembly_times(elements=(8, 16, 32, 64), degree: int = 3, repeat: int = 5):
     """[(elements, seconds)]: best wall time of A and C on the unit sphere, tables cached (the
     geometry-independent part is built once per basis, as in a time step)."""
