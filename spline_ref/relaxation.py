@@ -203,6 +203,13 @@ class SplineModel:
     def arrays(self) -> dict:
         return {"knots": self.basis.knots, "degree": self.basis.degree}
 
+    def fields(self, P, m: int) -> dict:
+        """Point fields on the meridian samples of :meth:`meridian` (H, v_n, v_t, tension,
+        traction; :func:`spline_ref.fields.surface_fields`) for the VTU output."""
+        from .fields import surface_fields
+
+        return surface_fields(self, P, m)
+
 
 def run(scene, out=None, quiet=False) -> dict:
     """Relax ``scene`` (a Scene, a TOML path or a shipped scene name); write the trajectory and

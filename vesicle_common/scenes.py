@@ -3,6 +3,7 @@
 A scene file (issue 5, item 6; every table and key optional, defaults below)::
 
     name = "stomatocyte-membrane"        # default: the file's stem
+    description = "one line for `vesicle scenes`"   # optional
     [initial]
     shape = "equilibrium"                # sphere | ellipsoid | mode | equilibrium  (default sphere)
     aspect = 1.5                         # ellipsoid only: z semi-axis / r semi-axis   (required)
@@ -116,6 +117,7 @@ class Output:
 @dataclass(frozen=True)
 class Scene:
     name: str = "scene"
+    description: str = ""
     initial: Initial = field(default_factory=Initial)
     material: Material = field(default_factory=Material)
     physics: Physics = field(default_factory=Physics)
@@ -302,11 +304,14 @@ TABLES = ("initial", "material", "physics", "discretization", "integrator", "out
 
 def from_dict(data: dict, default_name: str = "scene") -> Scene:
     """Scene from a parsed TOML dictionary (ValueError naming the offending key)."""
-    _unknown("", data, ("name",) + TABLES)
+    _unknown("", data, ("name", "description") + TABLES)
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
         raise ValueError(f"scene key name must be a non-empty string without slashes, got {name!r}")
-    scene = Scene(name=name,
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ValueError(f"scene key description must be a string, got {description!r}")
+    scene = Scene(name=name, description=description,
                   initial=_initial(_table(data, "initial")),
                   material=_material(_table(data, "material")),
                   physics=_physics(_table(data, "physics")),
