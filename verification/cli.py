@@ -6,7 +6,11 @@ degree)``, returning a result with ``to_dict()``; this module only parses flags,
 
 * 0  converged result printed;
 * 1  the solver ran but did not converge (the result is printed with ``converged: false``);
-* 2  impossible input (a one-line message on stderr, no traceback).
+* 2  impossible input (a one-line message on stderr, no traceback);
+* 130 interrupted (Ctrl-C; ``vesicle relax`` first writes a checkpoint and the partial outputs).
+
+``vesicle relax`` exits 0 when the run finished, 1 when it stalled or failed (the summary says
+why; the last good state is on disk), 2 on bad input.
 
 Solvers signal impossible input by raising ``ValueError`` with a one-line message.
 """
@@ -151,10 +155,75 @@ def cmd_relax(args) -> int:
         module = importlib.import_module(modname)
     except ImportError as exc:
         raise UsageError(f"relaxation is not available for {args.solver} ({exc})") from None
-    summary = _call(module.run, dict(scene=args.scene, out=args.out, quiet=args.quiet or args.json))
+    if args.resume and args.out is None:
+        raise UsageError("--resume needs --out DIR (the folder of the run to continue)")
+    for flag, value in (("--checkpoint-steps", args.checkpoint_steps),
+                        ("--checkpoint-seconds", args.checkpoint_seconds)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise UsageError(f"{flag} must be positive, got {value}")
+    from vesicle_common import driver
+
+    opts = {"resume": args.resume, "surfaces": not args.no_surfaces}
+    if args.checkpoint_steps is not None:
+        opts["checkpoint_steps"] = args.checkpoint_steps
+    if args.checkpoint_seconds is not None:
+        opts["checkpoint_seconds"] = args.checkpoint_seconds
+    with driver.options(**opts):
+        summary = _call(module.run, dict(scene=args.scene, out=args.out,
+                                         quiet=args.quiet or args.json))
     if args.json:
         print(json.dumps(_finite_or_null(summary), default=_json_default, allow_nan=False))
     return 0 if summary.get("status") == "finished" else 1
+
+
+def cmd_scenes(args) -> int:
+    from vesicle_common import scenes
+
+    rows = []
+    for name in scenes.shipped():
+        try:
+            sc = scenes.load(name)
+            rows.append({"name": name, "description": sc.description,
+                         "dissipation": list(sc.physics.dissipation),
+                         "initial": sc.initial.shape})
+        except ValueError as exc:  # a broken shipped file: list it, say why
+            rows.append({"name": name, "description": f"(invalid scene: {exc})",
+                         "dissipation": [], "initial": None})
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        width = max([len(r["name"]) for r in rows] + [4])
+        for r in rows:
+            print(f"{r['name']:<{width}s}  {r['description']}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from verification import render
+
+    try:
+        times = [float(t) for t in args.times.split(",") if t.strip()] if args.times else None
+    except ValueError:
+        raise UsageError(f"--times must be a comma list of times in seconds, got {args.times!r}")
+    if args.frames is not None and args.frames < 1:
+        raise UsageError(f"--frames must be >= 1, got {args.frames}")
+    try:
+        made = render.render_run(args.run_dir, field=args.field, out=args.out, times=times,
+                                 frames=args.frames, movie=not args.no_movie)
+    except (ValueError, FileNotFoundError) as exc:
+        raise UsageError(str(exc).splitlines()[0]) from None
+    if args.json:
+        print(json.dumps(made))
+    else:
+        for key in ("frames", "movie", "plots"):
+            val = made.get(key)
+            if isinstance(val, list):
+                print(f"{key}: {len(val)} file(s) in {made['out']}")
+            elif val:
+                print(f"{key}: {val}")
+        if made.get("movie_note"):
+            print(made["movie_note"])
+    return 0
 
 
 def cmd_verify(args) -> int:
@@ -202,7 +271,30 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--out", default=None, help="output directory (default: runs/NAME)")
     x.add_argument("--quiet", action="store_true", help="no progress line")
     x.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    x.add_argument("--resume", action="store_true",
+                   help="continue the run in --out DIR from its checkpoint.npz")
+    x.add_argument("--checkpoint-steps", type=int, default=None,
+                   help="checkpoint every N accepted steps (default 200)")
+    x.add_argument("--checkpoint-seconds", type=float, default=None,
+                   help="checkpoint every S seconds of wall time (default 30)")
+    x.add_argument("--no-surfaces", action="store_true", help="do not write the VTU series")
     x.set_defaults(func=cmd_relax)
+
+    s = sub.add_parser("scenes", help="list the shipped scenes with their descriptions")
+    s.add_argument("--json", action="store_true", help="print a JSON list")
+    s.set_defaults(func=cmd_scenes)
+
+    g = sub.add_parser("render", help="PNG frames (pyvista, off screen), a movie and plots of a run")
+    g.add_argument("run_dir", help="output folder of vesicle relax")
+    g.add_argument("--field", default="H", help="point field to colour by (default H; 'none')")
+    g.add_argument("--out", default=None, help="folder for the pictures (default RUN_DIR/render)")
+    g.add_argument("--times", default=None,
+                   help="comma list of times (s) for the meridian plot (default: 6 spread out)")
+    g.add_argument("--frames", type=int, default=None,
+                   help="at most this many frames, evenly spread (default 60)")
+    g.add_argument("--no-movie", action="store_true", help="no movie even if imageio-ffmpeg is there")
+    g.add_argument("--json", action="store_true", help="print the list of files as JSON")
+    g.set_defaults(func=cmd_render)
 
     r = sub.add_parser("verify", help="the verification run (the package's main job)")
     from verification import report  # the report owns its options

@@ -17,7 +17,6 @@ into place, so an interrupted run never leaves a half-written file.
 from __future__ import annotations
 
 import os
-import tempfile
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -79,17 +78,11 @@ def revolve(r, z, n_phi: int = 64, fields: dict | None = None):
 
 
 def _atomic_write(path: str, write):
-    """Call write(tmp_path), then move tmp_path onto path (same directory: atomic on POSIX)."""
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.splitext(path)[1])
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    """Call write(tmp_path), flush it to disk, then move tmp_path onto path (same directory:
+    atomic on POSIX; :func:`vesicle_common.checkpoint.atomic_write`)."""
+    from vesicle_common.checkpoint import atomic_write
+
+    atomic_write(path, write)
 
 
 def write_vtu(path: str, points, triangles, point_fields=None):

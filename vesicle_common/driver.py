@@ -54,6 +54,9 @@ the fit's RMS residual). A shape mode's amplitude decays with tau = 2 tau_E (PHY
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import dataclasses
 import json
 import sys
 import time
@@ -61,6 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import checkpoint, curves
 from .integrators import METHODS
 from .scenes import Scene
 
@@ -72,8 +76,20 @@ IDENTITY_FLOOR = 1e-8
 #: its initial value has stalled, not relaxed (measured on the shipped scenes: <= 5.5e-4 for the
 #: runs that reach a sphere or prolate, 0.56 - 0.70 for a stalled stomatocyte)
 STALL_RATIO = 1e-2
-#: points of the meridians stored per output time
+#: points of the meridians stored per output time (and checked for crossings)
 MERIDIAN_POINTS = 201
+#: checkpoint cadence: every this many accepted steps, or this many seconds of wall time,
+#: whichever comes first (override with ``options(checkpoint_steps=, checkpoint_seconds=)``)
+CHECKPOINT_STEPS = 200
+CHECKPOINT_SECONDS = 30.0
+CHECKPOINT = "checkpoint.npz"
+#: surface output: meridian samples, angles, and at most this many VTU files per run
+SURFACE_POINTS = 121
+SURFACE_PHI = 48
+SURFACE_MAX = 200
+#: progress line cadence (s) on a terminal, and in a log (stderr not a terminal)
+PROGRESS_TTY_SECONDS = 1.0
+PROGRESS_LOG_SECONDS = 30.0
 
 
 # ------------------------------------------------------------------------------ analysis
@@ -125,6 +141,66 @@ def identity_errors(e, q):
     return per, cum, int(sel.sum())
 
 
+# ------------------------------------------------------------------------------ options
+_OPTIONS: contextvars.ContextVar = contextvars.ContextVar("vesicle_driver_options",
+                                                          default=None)
+OPTION_NAMES = ("resume", "checkpoint_steps", "checkpoint_seconds", "surfaces")
+
+
+@contextlib.contextmanager
+def options(**kw):
+    """Run options for every :func:`run` called inside the ``with`` block (the CLI's
+    ``--resume`` and checkpoint flags reach the solvers' ``run(scene, out, quiet)`` this way):
+    ``resume`` (bool), ``checkpoint_steps`` (int), ``checkpoint_seconds`` (float), ``surfaces``
+    (bool: write the VTU series, default True)."""
+    bad = set(kw) - set(OPTION_NAMES)
+    if bad:
+        raise TypeError(f"unknown driver options {sorted(bad)}")
+    token = _OPTIONS.set({**(_OPTIONS.get() or {}), **kw})
+    try:
+        yield
+    finally:
+        _OPTIONS.reset(token)
+
+
+def scene_fingerprint(sc: Scene) -> str:
+    """The scene as a string, without the limits that only decide when a run gives up
+    (max_steps, max_wall): a checkpoint continues only the scene it was written for, and a run
+    stopped by a limit may be resumed with a larger one."""
+    return repr(dataclasses.replace(sc, integrator=dataclasses.replace(
+        sc.integrator, max_steps=0, max_wall=0.0)))
+
+
+# ------------------------------------------------------------------------------ progress
+class _Progress:
+    """The live line on stderr: rewritten in place at most every PROGRESS_TTY_SECONDS on a
+    terminal; a plain line every PROGRESS_LOG_SECONDS when stderr is a file or pipe; nothing
+    when quiet."""
+
+    def __init__(self, quiet, name):
+        self.quiet, self.name = quiet, name
+        self.tty = (not quiet) and sys.stderr.isatty()
+        self.last = time.perf_counter()
+        self.cadence = PROGRESS_TTY_SECONDS if self.tty else PROGRESS_LOG_SECONDS
+
+    def update(self, text):
+        if self.quiet:
+            return
+        now = time.perf_counter()
+        if now - self.last < self.cadence:
+            return
+        self.last = now
+        if self.tty:
+            print(f"\r\x1b[2K[{self.name}] {text}", end="", file=sys.stderr, flush=True)
+        else:
+            print(f"[{self.name}] {text}", file=sys.stderr, flush=True)
+
+    def done(self, text):
+        if not self.quiet:
+            print(f"{chr(13) + chr(27) + '[2K' if self.tty else ''}[{self.name}] {text}",
+                  file=sys.stderr, flush=True)
+
+
 # ------------------------------------------------------------------------------ run
 class _Projection:
     """The integrators' projection hook on the augmented state (y, Q); records the drift."""
@@ -134,13 +210,27 @@ class _Projection:
 
     def __call__(self, t, Y):
         y, drift = self.model.project(Y[:-1])
-        self.drift.append(drift)
+        self.drift.append(tuple(drift))
         return np.concatenate([y, Y[-1:]])
 
 
-def run(model, sc: Scene, out=None, quiet: bool = False) -> dict:
+#: the per-output and per-step lists of a run (the trajectory so far)
+_SERIES = ("T", "E", "W", "AE", "VE", "Q", "Y", "step_t", "step_h")
+
+
+def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = None) -> dict:
     """Integrate ``model``'s flow as the scene ``sc`` says; write and return the summary
-    (module docstring). ``out=False`` writes nothing."""
+    (module docstring). ``out=False`` writes nothing (and keeps no checkpoint). ``resume``
+    (default: the :func:`options` value, else False): continue from ``out/checkpoint.npz``.
+    ValueError for an unusable initial shape or a checkpoint that does not fit; a
+    KeyboardInterrupt writes a checkpoint and the partial outputs, then propagates."""
+    opts = _OPTIONS.get() or {}
+    resume = bool(opts.get("resume", False)) if resume is None else bool(resume)
+    ck_steps = int(opts.get("checkpoint_steps", CHECKPOINT_STEPS))
+    ck_seconds = float(opts.get("checkpoint_seconds", CHECKPOINT_SECONDS))
+    want_surfaces = bool(opts.get("surfaces", True))
+    outdir = None if out is False else (Path(out) if out is not None else Path("runs") / sc.name)
+    ck_path = None if outdir is None else outdir / CHECKPOINT
     wall0 = time.perf_counter()
     names = tuple(sc.physics.dissipation)
     itg = sc.integrator
@@ -151,85 +241,210 @@ def run(model, sc: Scene, out=None, quiet: bool = False) -> dict:
                "rtol": itg.rtol, "atol": itg.atol, **model.resolution,
                "time_unit_s": tau, "time_unit": sc.time_unit()}
     if model.y0 is None:
+        if resume:
+            raise ValueError(f"cannot resume {sc.name}: the initial shape could not be made "
+                             f"({model.info.get('error', '')})")
         summary.update(status="failed: initial shape", message=model.info.get("error", ""),
                        seconds=time.perf_counter() - wall0)
-        return _finish(summary, out, sc, None)
+        return _finish(summary, outdir, sc, None, model, [])
+    bad = curves.problem(*model.meridian(model.y0, MERIDIAN_POINTS))
+    if bad is not None:
+        raise ValueError(f"scene {sc.name}: the initial shape is unusable: {bad}")
 
     def rhs(t, Y):
         ydot, W = model.velocity(Y[:-1])
         return np.concatenate([ydot, [2.0 * W]])
 
     proj = _Projection(model)
-    Y0 = np.concatenate([model.y0, [0.0]])
     every = sc.output.every / tau
     until = None if itg.until == "equilibrium" else itg.until / tau
-    h = None if itg.step is None else itg.step / tau
-    first_out = every if until is None else min(every, until)
-    solver = METHODS[itg.method](rhs, 0.0, Y0, first_out, h=h, rtol=itg.rtol, atol=itg.atol,
-                                 project=proj)
+    fingerprint = scene_fingerprint(sc)
+    cls = METHODS[itg.method]
+    if resume:
+        if ck_path is None or not ck_path.is_file():
+            raise ValueError(f"cannot resume: no checkpoint {CHECKPOINT} in "
+                             f"{outdir if outdir is not None else '(no output folder)'}")
+        ck = checkpoint.read(ck_path)
+        if ck.get("scene") != fingerprint or ck.get("solver") != model.solver:
+            raise ValueError(f"cannot resume: {ck_path} was written for another scene or solver "
+                             f"(resume only the scene and solver that wrote it)")
+        if ck["y0"].shape != model.y0.shape or not np.array_equal(ck["y0"], model.y0):
+            raise ValueError(f"cannot resume: the initial state differs from that of {ck_path}")
+        solver = cls.from_state(rhs, ck["integrator"], project=proj)
+        tr = {k: list(ck["trajectory"][k]) for k in _SERIES}
+        proj.drift = [tuple(row) for row in ck["drift"]]
+        status, message = ck["status"], ck["message"]
+        wall0 -= ck["wall"]
+        resumed = ck.get("resumed", 0) + 1
+        if ck.get("model") is not None and hasattr(model, "set_state"):
+            model.set_state(ck["model"])
+    else:
+        Y0 = np.concatenate([model.y0, [0.0]])
+        h = None if itg.step is None else itg.step / tau
+        first_out = every if until is None else min(every, until)
+        solver = cls(rhs, 0.0, Y0, first_out, h=h, rtol=itg.rtol, atol=itg.atol, project=proj)
+        o = model.observe(model.y0)
+        tr = {"T": [0.0], "E": [o["e"]], "W": [o["W"]], "AE": [o["area_error"]],
+              "VE": [o["volume_error"]], "Q": [0.0], "Y": [model.y0.copy()],
+              "step_t": [], "step_h": []}
+        status, message, resumed = None, "", 0
+        if ck_path is not None and ck_path.exists():
+            ck_path.unlink()  # a fresh run: an old checkpoint must not be resumed by mistake
 
-    def record(Y):
-        o = model.observe(Y[:-1])
-        return o["e"], o["W"], o["area_error"], o["volume_error"]
+    def snapshot():
+        return (solver.get_state(), {k: len(v) for k, v in tr.items()}, len(proj.drift))
 
-    e0, W0, ea0, ev0 = record(Y0)
-    T, E, Wl, AE, VE, Q, Ys = [0.0], [e0], [W0], [ea0], [ev0], [0.0], [model.y0.copy()]
-    step_t, step_h = [], []
-    status, message = None, ""
-    last_print = 0.0
-    while status is None:
-        t_before = solver.t
-        solver.step()
-        if solver.status == "failed":
-            status, message = f"failed: {solver.message}", solver.message
-            break
-        step_t.append(solver.t)
-        step_h.append(solver.t - t_before)
-        if solver.nsteps >= itg.max_steps and solver.status == "running":
-            status, message = "failed: max_steps", f"max_steps = {itg.max_steps} reached"
-            break
-        if time.perf_counter() - wall0 > itg.max_wall:
-            status = "failed: max_wall"
-            message = (f"wall-clock limit {itg.max_wall:g} s reached at t = {solver.t * tau:.4e} s"
-                       f" (last step {step_h[-1] * tau:.2e} s)")
-            break
-        if solver.status != "finished":
-            continue
-        # an output time
-        if not np.all(np.isfinite(solver.y)):
-            status, message = "failed: non-finite state", f"at t = {solver.t * tau} s"
-            break
-        e, W, ea, ev = record(solver.y)
-        T.append(solver.t), E.append(e), Wl.append(W), AE.append(ea), VE.append(ev)
-        Q.append(solver.y[-1] / (8.0 * np.pi)), Ys.append(solver.y[:-1].copy())
-        if not np.isfinite(e):
-            status, message = "failed: non-finite state", f"at t = {solver.t * tau} s"
-            break
-        if until is not None and solver.t >= until * (1 - 1e-12):
-            status, message = "finished", f"reached until = {itg.until} s"
-            break
-        if until is None and abs(E[-1] - E[-2]) <= itg.energy_tol * abs(E[-1]):
-            status, message = "finished", (f"equilibrium: relative energy change per output "
-                                           f"interval {abs(E[-1] - E[-2]) / abs(E[-1]):.2e} "
-                                           f"<= energy_tol = {itg.energy_tol:g}")
-            break
-        nxt = solver.t + every if until is None else min(solver.t + every, until)
-        solver.extend(nxt)
-        now = time.perf_counter()
-        if not quiet and now - last_print > 0.5:
-            last_print = now
-            print(f"\r[{sc.name}] t = {solver.t * tau:.4e} s ({solver.t:.4g} tau)  "
-                  f"e = {e:.10f}  steps {solver.nsteps} (rejected {solver.nrejected})",
-                  end="", file=sys.stderr, flush=True)
-    if not quiet:
-        print(f"\r[{sc.name}] {status}: t = {solver.t * tau:.4e} s  e = {E[-1]:.10f}  "
-              f"steps {solver.nsteps}", file=sys.stderr, flush=True)
+    def restore(snap):
+        solver.set_state(snap[0])
+        for k, n in snap[1].items():
+            del tr[k][n:]
+        del proj.drift[snap[2]:]
 
-    T, E, Wl, AE, VE, Q = map(np.array, (T, E, Wl, AE, VE, Q))
+    def save_checkpoint(snap=None, st=None, msg=""):
+        """Write the checkpoint of the current state (or of ``snap``: the state it records with
+        the lists cut to its lengths)."""
+        if ck_path is None:
+            return
+        state, lengths, nd = snap if snap is not None else snapshot()
+        ck_path.parent.mkdir(parents=True, exist_ok=True)
+        checkpoint.write(ck_path, {
+            "scene": fingerprint, "solver": model.solver, "y0": model.y0,
+            "integrator": state, "status": st, "message": msg,
+            "trajectory": {k: np.array(tr[k][:lengths[k]]) for k in _SERIES},
+            "drift": np.array(proj.drift[:nd], dtype=float).reshape(-1, 2),
+            "wall": time.perf_counter() - wall0, "resumed": resumed,
+            "model": model.get_state() if hasattr(model, "get_state") else None})
+
+    progress = _Progress(quiet, sc.name)
+    last_ck = (solver.nsteps, time.perf_counter())
+    good = snapshot() if status is None else None  # the last state that passed the checks
+    try:
+        while status is None:
+            snap = snapshot()
+            if solver.nsteps - last_ck[0] >= ck_steps or \
+                    time.perf_counter() - last_ck[1] >= ck_seconds:
+                save_checkpoint(snap)
+                last_ck = (solver.nsteps, time.perf_counter())
+            t_before = solver.t
+            try:
+                solver.step()
+            except Exception as exc:  # the model failed on a state the integrator tried
+                restore(snap)
+                status = "failed: model error"
+                message = (f"{type(exc).__name__} in the model at t = {solver.t * tau:.6e} s: "
+                           f"{str(exc).splitlines()[0] if str(exc) else ''}")
+                good = snap
+                break
+            if solver.status == "failed":
+                status, message = f"failed: {solver.message}", solver.message
+                if "underflow" in solver.message:
+                    status = "failed: step-size collapse"
+                message = f"{solver.message} (t = {solver.t * tau:.6e} s)"
+                restore(snap)  # the last accepted step
+                good = snap
+                break
+            tr["step_t"].append(solver.t)
+            tr["step_h"].append(solver.t - t_before)
+            progress.update(f"t = {solver.t * tau:.4e} s  e = {tr['E'][-1]:.10f}  "
+                            f"h = {(solver.t - t_before) * tau:.2e} s  steps {solver.nsteps} "
+                            f"(rejected {solver.nrejected})")
+            if solver.nsteps >= itg.max_steps and solver.status == "running":
+                status, message = "failed: max_steps", f"max_steps = {itg.max_steps} reached"
+                good = None
+                break
+            if time.perf_counter() - wall0 > itg.max_wall:
+                status = "failed: max_wall"
+                message = (f"wall-clock limit {itg.max_wall:g} s reached at t = "
+                           f"{solver.t * tau:.4e} s (last step {tr['step_h'][-1] * tau:.2e} s)")
+                good = None
+                break
+            if solver.status != "finished":
+                continue
+            # an output time: check the state before keeping it
+            Yt = solver.y
+            bad = None
+            if not np.all(np.isfinite(Yt)):
+                bad = "non-finite state"
+            else:
+                bad = curves.problem(*model.meridian(Yt[:-1], MERIDIAN_POINTS))
+            if bad is None:
+                e, W, ea, ev = _observe(model, Yt[:-1])
+                if not (np.isfinite(e) and np.isfinite(W)):
+                    bad = "non-finite energy or dissipation"
+            if bad is not None:
+                status = ("failed: non-finite state" if "non-finite" in bad else
+                          "failed: curve crosses itself" if "itself" in bad else
+                          "failed: curve crosses the axis" if "axis" in bad else
+                          "failed: bad curve")
+                message = (f"at t = {solver.t * tau:.6e} s: {bad}; the trajectory and the "
+                           f"checkpoint end at the last good output t = {tr['T'][-1] * tau:.6e} s")
+                break
+            for k, v in zip(("T", "E", "W", "AE", "VE", "Q", "Y"),
+                            (solver.t, e, W, ea, ev, Yt[-1] / (8.0 * np.pi), Yt[:-1].copy())):
+                tr[k].append(v)
+            E = tr["E"]
+            if until is not None and solver.t >= until * (1 - 1e-12):
+                status, message = "finished", f"reached until = {itg.until} s"
+                break
+            if until is None and abs(E[-1] - E[-2]) <= itg.energy_tol * abs(E[-1]):
+                status, message = "finished", (f"equilibrium: relative energy change per output "
+                                               f"interval {abs(E[-1] - E[-2]) / abs(E[-1]):.2e} "
+                                               f"<= energy_tol = {itg.energy_tol:g}")
+                break
+            nxt = solver.t + every if until is None else min(solver.t + every, until)
+            solver.extend(nxt)
+            good = snapshot()
+    except KeyboardInterrupt:
+        restore(snap)
+        save_checkpoint()
+        summary["status"], summary["message"] = "interrupted", (
+            f"interrupted at t = {solver.t * tau:.6e} s after {solver.nsteps} steps; continue "
+            f"with --resume")
+        progress.done(summary["message"])
+        _analyse(summary, model, sc, tr, proj, solver, wall0, resumed)
+        summary["status"] = "interrupted"
+        _finish(summary, outdir, sc, _arrays(model, tr, proj, tau), model, tr["Y"],
+                want_surfaces)
+        raise
+    if status.startswith("failed") and good is not None:
+        restore(good)  # keep the last good state: trajectory and checkpoint end there
+        save_checkpoint(good)
+    else:
+        save_checkpoint(st=status, msg=message)
+    progress.done(f"{status}: t = {solver.t * tau:.4e} s  e = {tr['E'][-1]:.10f}  "
+                  f"steps {solver.nsteps}")
+    summary["status"], summary["message"] = status, message
+    _analyse(summary, model, sc, tr, proj, solver, wall0, resumed)
+    return _finish(summary, outdir, sc, _arrays(model, tr, proj, tau), model, tr["Y"],
+                   want_surfaces)
+
+
+def _observe(model, y):
+    o = model.observe(y)
+    return o["e"], o["W"], o["area_error"], o["volume_error"]
+
+
+def _arrays(model, tr, proj, tau):
+    T, E, Wl, AE, VE, Q = (np.array(tr[k], dtype=float) for k in ("T", "E", "W", "AE", "VE", "Q"))
+    drift = np.array(proj.drift, dtype=float).reshape(-1, 2)
+    shapes = [model.meridian(y, MERIDIAN_POINTS) for y in tr["Y"]]
+    return dict(times_s=T * tau, times_reduced=T, e=E, W=Wl, dissipated=Q, area_error=AE,
+                volume_error=VE, state=np.array(tr["Y"]),
+                r=np.array([s[0] for s in shapes]), z=np.array([s[1] for s in shapes]),
+                step_times_s=np.array(tr["step_t"]) * tau,
+                step_sizes_s=np.array(tr["step_h"]) * tau,
+                drift_area=drift[:, 0], drift_volume=drift[:, 1], **model.arrays())
+
+
+def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
+    """Fill ``summary`` (status and message already in it) from the trajectory so far."""
+    tau = sc.viscous_time()
+    status, message = summary["status"], summary["message"]
+    T, E, AE, VE, Q = (np.array(tr[k], dtype=float) for k in ("T", "E", "AE", "VE", "Q"))
     fit = relaxation_fit(T, E)
     per, cum, nint = identity_errors(E, Q)
-    drift = np.array(proj.drift, dtype=float) if proj.drift else np.zeros((0, 2))
-    yf = Ys[-1]
+    drift = np.array(proj.drift, dtype=float).reshape(-1, 2)
+    yf = tr["Y"][-1]
     vol = sc.physics.constrain_volume
     res0 = model.stationarity_residual(model.y0)
     res1 = model.stationarity_residual(yf)
@@ -259,7 +474,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False) -> dict:
                            "residual_kind": "RMS of log(e - e_inf) about the line"},
         "t_end_s": float(T[-1] * tau), "t_end_reduced": float(T[-1]),
         "steps": solver.nsteps, "rejected": solver.nrejected, "nfev": solver.nfev,
-        "njev": solver.njev, "outputs": int(T.size),
+        "njev": solver.njev, "outputs": int(T.size), "resumed": resumed,
         "energy_identity_error": per, "energy_identity_intervals": nint,
         "energy_identity_error_cumulative": cum,
         "energy_identity_kind": "per output interval |de + dq| / dq with dq = 2 ∫ W dt / 8 pi "
@@ -276,26 +491,73 @@ def run(model, sc: Scene, out=None, quiet: bool = False) -> dict:
         "final_branch": final_branch,
         "seconds": time.perf_counter() - wall0,
     })
-    shapes = [model.meridian(y, MERIDIAN_POINTS) for y in Ys]
-    arrays = dict(times_s=T * tau, times_reduced=T, e=E, W=Wl, dissipated=Q, area_error=AE,
-                  volume_error=VE, state=np.array(Ys),
-                  r=np.array([s[0] for s in shapes]), z=np.array([s[1] for s in shapes]),
-                  step_times_s=np.array(step_t) * tau, step_sizes_s=np.array(step_h) * tau,
-                  drift_area=drift[:, 0], drift_volume=drift[:, 1], **model.arrays())
-    return _finish(summary, out, sc, arrays)
 
 
-def _finish(summary, out, sc, arrays):
-    if out is False:
+# ------------------------------------------------------------------------------ outputs
+def surface_fields(model, y, m: int):
+    """(r, z, fields) of the state y at m meridian samples for the VTU output: the model's
+    ``fields(y, m)`` if it has one, else H from the samples (:func:`curves.mean_curvature`)."""
+    r, z = model.meridian(y, m)
+    fun = getattr(model, "fields", None)
+    if fun is not None:
+        f = {k: np.asarray(v, dtype=float) for k, v in fun(y, m).items()}
+    else:
+        f = {"H": curves.mean_curvature(r, z)}
+    return np.asarray(r, dtype=float), np.asarray(z, dtype=float), f
+
+
+def write_surfaces(d: Path, model, times_s, states) -> dict:
+    """``d/surface/surface_NNNN.vtu`` + ``surface.pvd`` (times in s) for at most SURFACE_MAX
+    of the output times (every k-th, the last always); stale VTUs of an earlier run removed."""
+    from verification.surface import write_series
+
+    k = len(states)
+    stride = max(1, -(-k // SURFACE_MAX))
+    idx = list(range(0, k, stride))
+    if idx[-1] != k - 1:
+        idx.append(k - 1)
+    sd = d / "surface"
+    mer = [surface_fields(model, states[i], SURFACE_POINTS) for i in idx]
+    for r, _, _ in mer:  # the poles on the axis exactly (the checks allow round-off there)
+        r[[0, -1]] = 0.0
+    pvd = write_series(str(sd), [float(times_s[i]) for i in idx], mer, n_phi=SURFACE_PHI)
+    keep = {f"surface_{j:04d}.vtu" for j in range(len(idx))}
+    for p in sd.glob("surface_*.vtu"):
+        if p.name not in keep:
+            p.unlink()
+    return {"pvd": pvd, "count": len(idx), "stride": stride, "output_index": idx,
+            "fields": sorted(mer[0][2]), "fields_from": "model.fields" if hasattr(
+                model, "fields") else "curves.mean_curvature (H only)"}
+
+
+def _finish(summary, outdir, sc, arrays, model, states, want_surfaces=True):
+    if outdir is None:
         return summary
-    d = Path(out) if out is not None else Path("runs") / sc.name
+    d = Path(outdir)
     d.mkdir(parents=True, exist_ok=True)
     summary["out"] = str(d)
     if arrays is not None:
-        np.savez_compressed(d / "trajectory.npz", **arrays)
+        checkpoint.atomic_write(d / "trajectory.npz",
+                                lambda tmp: np.savez_compressed(tmp, **arrays))
         summary["plots"] = plot(d, summary, arrays)
-    (d / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+        if want_surfaces and states:
+            try:
+                summary["surface"] = write_surfaces(d, model, arrays["times_s"], states)
+            except Exception as exc:  # the run's numbers stand; say why the surfaces did not
+                summary["surface"] = {"error": f"{type(exc).__name__}: {exc}"}
+    if (d / CHECKPOINT).exists():
+        summary["checkpoint"] = str(d / CHECKPOINT)
+    text = json.dumps(summary, indent=1, default=_json_default)
+    checkpoint.atomic_write(d / "summary.json", lambda tmp: Path(tmp).write_text(text))
     return summary
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return float(obj)
 
 
 # ------------------------------------------------------------------------------ figures
@@ -332,7 +594,7 @@ def plot(d: Path, summary: dict, arrays: dict) -> list[str]:
     ax[2].legend(fontsize=8)
     ax[2].set(xlabel="t [s]", ylabel="e - e_inf", title="energy decay")
     fig.tight_layout()
-    fig.savefig(d / "energy.png", dpi=100)
+    _savefig(fig, d / "energy.png")
     plt.close(fig)
     files.append(str(d / "energy.png"))
     fig, ax = plt.subplots(figsize=(4, 5))
@@ -345,7 +607,12 @@ def plot(d: Path, summary: dict, arrays: dict) -> list[str]:
     ax.set(xlabel="x / R0", ylabel="z / R0")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(d / "shapes.png", dpi=100)
+    _savefig(fig, d / "shapes.png")
     plt.close(fig)
     files.append(str(d / "shapes.png"))
     return files
+
+
+def _savefig(fig, path: Path):
+    """Save a matplotlib figure atomically (PNG)."""
+    checkpoint.atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=100, format="png"))

@@ -10,6 +10,15 @@ Counters: nfev (f evaluations, including those of finite-difference Jacobians), 
 (Jacobians), nsteps (accepted), nrejected. ``project(t, y)`` (optional) maps every accepted
 state, e.g. back onto constraints; methods that keep f(y) re-evaluate it afterwards.
 
+Checkpoints: :meth:`Integrator.get_state` returns everything the next step depends on (t, y, h,
+t_bound, tolerances, counters, status, the kept f, and each method's history: BDF2's previous
+step, f history and Jacobian, Radau's Jacobian, previous stages and the "fresh Jacobian" flag) as
+a dict of floats, ints, bools, strings, None, arrays and tuples of arrays (copies).
+:meth:`Integrator.from_state` rebuilds an integrator from it without evaluating f, so a run
+continued from a state takes exactly the steps (bit for bit) the uninterrupted run takes.
+The state is the instance's attribute dict minus the callables ``fun`` and ``project``: a
+method that adds an attribute is checkpointed with no further code (tested per method).
+
 Methods (``h`` given: fixed steps h, for every method; no ``h``: adaptive, where available):
 
 * ``euler``     explicit Euler, order 1, fixed step only;
@@ -93,6 +102,45 @@ class Integrator:
     def start_order(self):
         """Order of the first step (for the starting-step estimate)."""
         return self.order
+
+    #: attributes that are not state (callables supplied by the caller)
+    _NOT_STATE = ("fun", "project")
+
+    def get_state(self) -> dict:
+        """Everything the next steps depend on (module docstring), as copies."""
+        state = {"method": self.name}
+        for k, v in vars(self).items():
+            if k in self._NOT_STATE:
+                continue
+            if isinstance(v, np.ndarray):
+                v = v.copy()
+            elif isinstance(v, tuple):
+                v = tuple(x.copy() if isinstance(x, np.ndarray) else x for x in v)
+            state[k] = v
+        return state
+
+    def set_state(self, state: dict):
+        """Overwrite the state with one from :meth:`get_state` (of the same method)."""
+        if state.get("method", self.name) != self.name:
+            raise ValueError(f"state of method {state.get('method')!r} given to {self.name}")
+        for k, v in state.items():
+            if k == "method":
+                continue
+            if isinstance(v, np.ndarray):
+                v = v.copy()
+            elif isinstance(v, tuple):
+                v = tuple(x.copy() if isinstance(x, np.ndarray) else x for x in v)
+            setattr(self, k, v)
+
+    @classmethod
+    def from_state(cls, fun, state: dict, project=None):
+        """An integrator continuing from ``state`` (:meth:`get_state`), f not evaluated."""
+        if hasattr(cls, "_load"):  # class-level tables (DOP853)
+            cls._load()
+        obj = cls.__new__(cls)
+        obj.fun, obj.project = fun, project
+        obj.set_state(state)
+        return obj
 
     def extend(self, t_bound):
         """Continue a finished run to a later t_bound, keeping the method's history."""

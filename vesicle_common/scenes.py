@@ -8,7 +8,7 @@ A scene file (issue 5, item 6; every table and key optional, defaults below)::
     shape = "equilibrium"                # sphere | ellipsoid | mode | equilibrium  (default sphere)
     aspect = 1.5                         # ellipsoid only: z semi-axis / r semi-axis   (required)
     l = 2                                # mode only: sphere + amplitude P_l(cos theta) (required)
-    amplitude = 0.01                     # mode only                                   (required)
+    amplitude = 0.01                     # mode only (the curve must not cross itself) (required)
     branch = "stomatocyte"               # equilibrium only: prolate|oblate|stomatocyte|pear (req.)
     reduced_volume = 0.59                # equilibrium only, in (0, 1]                  (required)
     c0 = 0.0                             # equilibrium only: c0 BEFORE the quench       (0)
@@ -207,9 +207,9 @@ def _initial(t) -> Initial:
         kw["aspect"] = _positive("[initial] aspect", t["aspect"])
     elif shape == "mode":
         kw["l"] = _integer("[initial] l", t["l"], 2)
+        # no range here: an amplitude so large that the curve crosses the axis or itself is
+        # refused by the driver, from the curve itself (vesicle_common.curves)
         kw["amplitude"] = _number("[initial] amplitude", t["amplitude"])
-        if abs(kw["amplitude"]) >= 0.5:
-            raise ValueError(f"[initial] amplitude must lie in (-0.5, 0.5), got {kw['amplitude']}")
     elif shape == "equilibrium":
         kw["branch"] = _choice("[initial] branch", t["branch"], BRANCHES)
         v = t["reduced_volume"]
@@ -357,8 +357,16 @@ def load(scene) -> Scene:
     if isinstance(scene, Scene):
         return scene
     path = Path(scene)
+    if path.is_dir():
+        raise ValueError(f"scene {scene!r} is a folder, not a TOML file")
     if path.is_file():
-        return loads(path.read_text(), default_name=path.stem)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else \
+                type(exc).__name__
+            raise ValueError(f"scene file {str(path)!r} cannot be read: {reason}") from None
+        return loads(text, default_name=path.stem)
     name = str(scene)[:-5] if str(scene).endswith(".toml") else str(scene)
     res = _scene_dir().joinpath(name + ".toml")
     if "/" not in name and res.is_file():
