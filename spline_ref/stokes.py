@@ -60,7 +60,11 @@ Matrices (traction space = the same B-splines as the velocity, both components; 
 Sphere check (:func:`sphere_block`, from Lamb's solution): on the axisymmetric harmonics
 (P_l e_r, dP_l/dth e_th), l >= 1, S acts as
 ``a / (mu_b (2l-1)(2l+1)(2l+3)) [[2l(l+1), 3l(l+1)], [3, 2l^2+2l+3]]``.
-Cost (2 cores, shared): A and C at 64 cubic elements ~20-30 ms (``assembly_times``).
+Cost (this 2-core machine, shared, one BLAS thread, best of 7): A and C at 64 elements
+~18-22 ms for degree 4 and 5, the whole :func:`flow_bulk_damping` ~19-26 ms
+(``benchmarks/bench_stokes.py``). The hot path is :func:`kernel_parts` (about 2e5 kernel
+evaluations at 64 quintic elements); every basis table, the sparse map to the near nodes and the
+scatter indices are cached per :class:`SingleLayer` (one per basis, :func:`single_layer`).
 """
 from __future__ import annotations
 
@@ -118,40 +122,75 @@ def elliptic_combinations(m, p):
     return tuple(v.reshape(shape) for v in (K, E, Dm, K1))
 
 
-def ring_kernel(r, z, r0, z0) -> np.ndarray:
-    """Axisymmetric Stokeslet M(x, x0) (module docstring), shape broadcast(...) + (2, 2).
-
-    ``r, z``: source ring; ``r0, z0``: target ring (any broadcastable shapes, r, r0 >= 0).
-    Coincident rings (the integrable singular point itself) return 0. ``out[..., a, b]``: velocity component a at x0, force component b at x
-    (0 = r, 1 = z). Units: length (M ~ r / distance).
-    """
-    r, z, r0, z0 = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (r, z, r0, z0)))
+def kernel_parts(r, z, r0, z0):
+    """(M_rr, M_rz, M_zr, M_zz) of :func:`ring_kernel` as four arrays of the broadcast shape,
+    for a target off the axis (r0 > 0): the hot path of the assembly. Coincident rings
+    (d = 0, e.g. a tanh-sinh node that rounds onto its target) give 0. Uses P = d^2 + 4 r r0
+    (no cancellation) and K1 = 2 Dm - K (the series of :func:`elliptic_combinations` where
+    m < M_SERIES)."""
     dz = z - z0
     dr = r - r0
     dz2 = dz * dz
     d2 = dr * dr + dz2
-    P = (r + r0) ** 2 + dz2
     same = d2 == 0.0
-    if same.any():
-        d2 = np.where(same, 1.0, d2)
-    iP = 1.0 / P
-    m = np.minimum(4.0 * r * r0 * iP, 1.0)  # rounding can push m above 1 next to the singularity
-    K, E, Dm, K1 = elliptic_combinations(m, d2 * iP)
+    anysame = same.any()
+    if anysame:
+        d2[same] = 1.0
+    rr0 = 4.0 * r * r0
+    iP = 1.0 / (d2 + rr0)
+    m = rr0 * iP
+    K = ellipkm1(d2 * iP)
+    E = ellipe(m)
+    with np.errstate(divide="ignore", invalid="ignore"):  # m = 0: replaced by the series
+        Dm = (K - E) / m
+    K1 = 2.0 * Dm - K
+    small = m < M_SERIES
+    if small.any():
+        ms = m[small]
+        Dm[small] = _horner(_DM_SERIES, ms)
+        K1[small] = _horner(_K1_SERIES, ms)
     Ed = E / d2
     c = 4.0 * r * np.sqrt(iP)
     DmP = 2.0 * Dm * iP
-    out = np.empty(r.shape + (2, 2))
-    out[..., 0, 0] = c * (2.0 * K1 + dr * dr * Ed - (r * r + r0 * r0) * DmP)
     cz = c * dz
-    out[..., 0, 1] = cz * (dr * Ed - r * DmP)
-    out[..., 1, 0] = cz * (dr * Ed + r0 * DmP)
-    out[..., 1, 1] = c * (K + dz2 * Ed)
-    if same.any():
-        out[same] = 0.0
-    axis = r0 == 0.0
-    if axis.any():
-        out[..., 0, :][axis] = 0.0  # on the axis the radial velocity vanishes by symmetry
-    return out
+    drE = dr * Ed
+    Mrr = c * (2.0 * K1 + dr * drE - (r * r + r0 * r0) * DmP)
+    Mrz = cz * (drE - r * DmP)
+    Mzr = cz * (drE + r0 * DmP)
+    Mzz = c * (K + dz2 * Ed)
+    if anysame:
+        for v in (Mrr, Mrz, Mzr, Mzz):
+            v[same] = 0.0
+    return Mrr, Mrz, Mzr, Mzz
+
+
+def ring_kernel(r, z, r0, z0) -> np.ndarray:
+    """Axisymmetric Stokeslet M(x, x0) (module docstring), shape broadcast(...) + (2, 2).
+
+    ``r, z``: source ring; ``r0, z0``: target ring (any broadcastable shapes, r, r0 >= 0).
+    Coincident rings (the integrable singular point itself) return 0. ``out[..., a, b]``:
+    velocity component a at x0, force component b at x (0 = r, 1 = z). Units: length
+    (M ~ r / distance). On the axis (r0 = 0) the closed forms of the module docstring; r = 0
+    gives 0.
+    """
+    r, z, r0, z0 = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (r, z, r0, z0)))
+    shape = r.shape
+    r, z, r0, z0 = (np.ravel(v) for v in (r, z, r0, z0))
+    out = np.zeros((r.size, 2, 2))
+    dz = z - z0
+    d2 = (r - r0) ** 2 + dz * dz
+    gen = (d2 > 0.0) & (r0 > 0.0) & (r > 0.0)
+    if gen.any():
+        parts = kernel_parts(r[gen], z[gen], r0[gen], z0[gen])
+        for (a, b), v in zip(((0, 0), (0, 1), (1, 0), (1, 1)), parts):
+            out[gen, a, b] = v
+    axis = (r0 == 0.0) & (d2 > 0.0) & (r > 0.0)
+    if axis.any():  # the radial velocity vanishes by symmetry
+        d = np.sqrt(d2[axis])
+        ra, dza = r[axis], dz[axis]
+        out[axis, 1, 0] = TWO_PI * ra * ra * dza / d**3
+        out[axis, 1, 1] = TWO_PI * ra * (1.0 / d + dza * dza / d**3)
+    return out.reshape(shape + (2, 2))
 
 
 # ------------------------------------------------------------------------------ quadrature rules
@@ -309,15 +348,33 @@ class SingleLayer:
                 out.append((r, z, np.hypot(r1, z1)))
             return out
         Pp = as_points(P, self.basis.n)
-        tgt, _, near, span, _ = self._tables
-        conn = self.basis.conn
-        loc = Pp[:, conn]  # (2, E, p+1)
-        v = np.einsum("deqj,cej->cdeq", tgt, loc)
-        g0 = (v[0, 0], v[1, 0], np.hypot(v[0, 1], v[1, 1]))
-        locn = Pp[:, conn[span]][:, :, None]  # (2, E, 1, Nn, p+1)
-        rn, r1 = ((near[d] * locn[0]).sum(-1) for d in (0, 1))
-        zn, z1 = ((near[d] * locn[1]).sum(-1) for d in (0, 1))
-        return [g0, g0, (rn, zn, np.hypot(r1, z1))]
+        g0 = self._target_geometry(P)
+        return [g0, g0, self._near_geometry(Pp)]
+
+    @cached_property
+    def _near_map(self):
+        """Sparse (2 E nq Nn, n) map from control points to the near nodes' coordinate (first
+        block) and its u-derivative (second block), node order (E, nq, Nn)."""
+        from scipy.sparse import csr_matrix
+
+        b = self.basis
+        _, _, near, span, _ = self._tables
+        E, nq, Nn = near.shape[1:4]
+        cols = np.broadcast_to(b.conn[span][:, None], near.shape[1:])  # (E, nq, Nn, p+1)
+        rows = np.broadcast_to(np.arange(E * nq * Nn).reshape(E, nq, Nn, 1), near.shape[1:])
+        nnode = E * nq * Nn
+        data = np.concatenate([near[0].ravel(), near[1].ravel()])
+        ri = np.concatenate([rows.ravel(), rows.ravel() + nnode])
+        ci = np.concatenate([cols.ravel(), cols.ravel()])
+        return csr_matrix((data, (ri, ci)), shape=(2 * nnode, b.n))
+
+    def _near_geometry(self, Pp):
+        """(r, z, a) at the near nodes, each (E, nq, Nn), for control points Pp (2, n)."""
+        shape = self._tables[2].shape[1:4]
+        v = self._near_map @ Pp.T  # (2 nnode, 2): [value; derivative] x [r, z]
+        k = v.shape[0] // 2
+        rn, zn = v[:k, 0].reshape(shape), v[:k, 1].reshape(shape)
+        return rn, zn, np.hypot(v[k:, 0], v[k:, 1]).reshape(shape)
 
     def _target_geometry(self, P=None, curve=None):
         """(r, z, a) at the targets, each (E, nq)."""
@@ -367,54 +424,71 @@ class SingleLayer:
         return u / (8.0 * np.pi * mu_b)
 
     def matrix(self, P=None, curve=None, mu_b: float = 1.0) -> np.ndarray:
-        """(2n, 2n) Galerkin single layer A (module docstring); not symmetrised."""
-        b = self.basis
-        n = b.n
+        """(2n, 2n) Galerkin single layer A (module docstring); not symmetrised.
+
+        Vectorised over all target/source node pairs: the kernel is evaluated once per pair of
+        the far field (one triangle of span pairs, the other by reciprocity) and once per near
+        node; the contractions with the basis tables are batched matrix products and the local
+        blocks are scattered by precomputed flat indices (:attr:`_scatter_index`)."""
         geo = self._geometry(P, curve)
-        tgt, _, near, span, valid = self._tables
+        tgt, _, near, _, valid = self._tables
         (r0, z0, a0), _, (rn, zn, an) = geo
         W0 = TWO_PI * r0 * a0 * self.w0[None, :]  # (E, nq) target weights of dS
-        T0 = tgt[0] * W0[..., None]  # (E, nq, p+1)
-        S0 = tgt[0] * (a0 * self.w0[None, :])[..., None]  # source weights of dl
+        T0t = np.swapaxes(tgt[0] * W0[..., None], 1, 2)  # (E, p+1, nq)
+        S0 = tgt[0] * (a0 * self.w0[None, :])[..., None]  # (E, nq, p+1) source weights of dl
         # far: targets in span ip, sources in span jp >= ip + 2. By reciprocity
         # (r0 M_ab(x, x0) = r M_ba(x0, x)) the block with the roles exchanged is exactly the
         # transpose, so A_far = U + U^T.
         ip, jp = self._far_pairs
-        Mu = ring_kernel(r0[jp][:, None, :], z0[jp][:, None, :], r0[ip][:, :, None], z0[ip][:, :, None])
-        X = np.einsum("pqj,pqfab->pjabf", T0[ip], Mu, optimize=True)
-        Zf = np.einsum("pjabf,pfk->pjabk", X, S0[jp], optimize=True)  # (pairs, p+1, 2, 2, p+1)
-        # near: own span (split at u0) and the two neighbours, per offset group
-        Mn = ring_kernel(rn, zn, r0[:, :, None], z0[:, :, None])
-        wn = self._near_layout[2][None] * an * valid[:, None, :]
-        off = self._near_layout[0]
-        Zn = np.stack([np.einsum("eqj,eqkab,eqk,eqkl->ejabl", T0, Mn[:, :, off == o], wn[:, :, off == o],
-                                 near[0][:, :, off == o], optimize=True) for o in (-1, 0, 1)],
-                      axis=4)  # (E, p+1, 2, 2, 3, p+1)
-        ri, ci_f, ci_n = self._scatter
-        U = np.bincount(ci_f, Zf.ravel(), minlength=4 * n * n).reshape(2 * n, 2 * n)
-        Ad = U + U.T + np.bincount(ci_n, Zn.ravel(), minlength=4 * n * n).reshape(2 * n, 2 * n)
-        return Ad / (8.0 * np.pi * mu_b)
+        Mu = np.stack(kernel_parts(r0[jp][:, None, :], z0[jp][:, None, :], r0[ip][:, :, None],
+                                   z0[ip][:, :, None]), axis=1)  # (pairs, 4, nq_t, nq_s)
+        Zf = (T0t[ip][:, None] @ Mu) @ S0[jp][:, None]  # (pairs, 4, p+1, p+1)
+        # near: own span (split at u0) and the two neighbours, one offset group at a time
+        wnear = self._near_layout[2][None] * an * valid[:, None, :]  # (E, nq, Nn)
+        Gn = np.stack(kernel_parts(rn, zn, r0[:, :, None], z0[:, :, None]), axis=2)
+        Gn *= wnear[:, :, None, :]  # (E, nq, 4, Nn)
+        E, nq = r0.shape
+        Zn = []
+        for sl in self._offset_slices:
+            Y = Gn[..., sl] @ near[0][:, :, sl, :]  # (E, nq, 4, p+1)
+            Zn.append(T0t @ Y.reshape(E, nq, -1))  # (E, p+1, 4 (p+1))
+        n2 = (2 * self.basis.n) ** 2
+        far_i, near_i = self._scatter_index
+        U = np.bincount(far_i, Zf.ravel(), minlength=n2).reshape(2 * self.basis.n, -1)
+        Nm = np.bincount(near_i, np.stack(Zn).ravel(), minlength=n2).reshape(U.shape)
+        return (U + U.T + Nm) / (8.0 * np.pi * mu_b)
 
     @cached_property
-    def _scatter(self):
-        """Flat (2n)^2 indices of the far (pairs, p+1, 2, 2, p+1) and near (E, p+1, 2, 2, 3, p+1)
-        local blocks."""
+    def _offset_slices(self):
+        """Contiguous slices of the near nodes of the left neighbour, own span, right
+        neighbour (the order of :attr:`_scatter_index`)."""
+        off = self._near_layout[0]
+        out = []
+        for o in (-1, 0, 1):
+            idx = np.flatnonzero(off == o)
+            assert np.all(np.diff(idx) == 1)
+            out.append(slice(int(idx[0]), int(idx[-1]) + 1))
+        return out
+
+    @cached_property
+    def _scatter_index(self):
+        """Flat (2n)^2 indices of the far blocks (pairs, 4, p+1, p+1) and of the near blocks
+        (3 offsets, E, p+1, 4, p+1); the 4 = (rr, rz, zr, zz) components."""
         b = self.basis
         E, p, n = b.elements, b.degree, b.n
         conn = b.conn
         ip, jp = self._far_pairs
-        a = np.arange(2)
-        rows = a[None, None, :, None, None] * n + conn[ip][:, :, None, None, None]
-        cols = a[None, None, None, :, None] * n + conn[jp][:, None, None, None, :]
-        shape = (ip.size, p + 1, 2, 2, p + 1)
-        far = (np.broadcast_to(rows, shape) * (2 * n) + np.broadcast_to(cols, shape)).ravel()
-        sp = np.clip(np.arange(E)[:, None] + np.array([-1, 0, 1])[None, :], 0, E - 1)  # (E, 3)
-        rows = a[None, None, :, None, None, None] * n + conn[:, :, None, None, None, None]
-        cols = a[None, None, None, :, None, None] * n + (sp[:, None, None, None, :, None]
-                                                         + np.arange(p + 1)[None, None, None, None, None, :])
-        shape = (E, p + 1, 2, 2, 3, p + 1)
-        near = (np.broadcast_to(rows, shape) * (2 * n) + np.broadcast_to(cols, shape)).ravel()
-        return None, far, near  # (row-only slot unused)
+        ca, cb = np.array([0, 0, 1, 1]) * n, np.array([0, 1, 0, 1]) * n
+        rows = ca[None, :, None, None] + conn[ip][:, None, :, None]
+        cols = cb[None, :, None, None] + conn[jp][:, None, None, :]
+        far = (rows * (2 * n) + cols).ravel()
+        nears = []
+        for o in (-1, 0, 1):
+            sp = np.clip(np.arange(E) + o, 0, E - 1)
+            rows = ca[None, None, :, None] + conn[:, :, None, None]  # (E, p+1, 4, 1)
+            cols = cb[None, None, :, None] + conn[sp][:, None, None, :]  # (E, 1, 4, p+1)
+            nears.append(np.broadcast_to(rows * (2 * n) + cols, (E, p + 1, 4, p + 1)).ravel())
+        return far, np.concatenate(nears)
 
     def coupling(self, P=None, curve=None) -> np.ndarray:
         """(2n, 2n) coupling C = blockdiag(∫ N_i N_k dS, same) with the outer rule."""
