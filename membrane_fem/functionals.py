@@ -305,3 +305,59 @@ def spacing_penalty(curve, x, scale: float = 0.0):
                        shape=(curve.ndof, curve.ndof)).tocsr()
     Hs = Hl + assemble_hessian(curve, w * j.h - 2.0 * L * j.h)
     return P, g, Hs, gL
+
+
+# --- first derivatives only (the flow's hot path) ----------------------------------------------
+
+class Jet1(Jet2):
+    """A quantity with its exact gradient with respect to the jet q, no Hessian (``h`` is None).
+
+    The densities above are written once for :class:`Jet2`; evaluated on Jet1 they give the
+    same value and gradient at about a third of the cost (the flow needs no Hessian).
+    """
+
+    @classmethod
+    def variables(cls, q: np.ndarray) -> list["Jet1"]:
+        shape = q.shape[1:]
+        out = []
+        for i in range(NQ):
+            g = np.zeros((NQ,) + shape)
+            g[i] = 1.0
+            out.append(cls(q[i], g, None))
+        return out
+
+    def _lift(self, other):
+        return other if isinstance(other, Jet2) else None
+
+    def __add__(self, other):
+        if not isinstance(other, Jet2):
+            return Jet1(self.v + other, self.g, None)
+        return Jet1(self.v + other.v, self.g + other.g, None)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Jet1(-self.v, -self.g, None)
+
+    def __mul__(self, other):
+        if not isinstance(other, Jet2):
+            return Jet1(self.v * other, self.g * other, None)
+        return Jet1(self.v * other.v, self.g * other.v + self.v * other.g, None)
+
+    __rmul__ = __mul__
+
+    def chain(self, f0, f1, f2=None):
+        return Jet1(f0, f1 * self.g, None)
+
+    def reciprocal(self):
+        inv = 1.0 / self.v
+        return self.chain(inv, -inv * inv)
+
+    def sqrt(self):
+        s = np.sqrt(self.v)
+        return self.chain(s, 0.5 / s)
+
+
+def jet1(curve, x, name: str, **params) -> Jet1:
+    """Pointwise value and gradient (6, nelems, nqp) of a density (no Hessian)."""
+    return DENSITIES[name](Jet1.variables(curve.jet(x)), **params)

@@ -1,0 +1,361 @@
+"""The gradient flow on Hermite DOFs: constraints, the KKT velocity, and the linearised modes.
+
+The flow (seed ch. 2.2-2.4; PHYSICS.md): find xdot and multipliers lambda with
+
+    D(x) xdot + L(x) lambda = -dE/dx,    L(x)^T xdot = 0,
+
+on the FREE DOFs (pole regularity r = 0, z' = 0 at both poles is built into the DOF layout of
+:class:`membrane_fem.geometry.HermiteCurve`: those four DOFs of x and xdot are zero), with
+D from :mod:`membrane_fem.dissipation` (plus the bulk fluid, :mod:`membrane_fem.stokes`) and the
+constraint columns L:
+
+* global area dS/dx (when the membrane is not locally inextensible, i.e. L2 alone);
+* local inextensibility int q div_s V dS = 0 for every q in the pressure space (membrane
+  viscosity or bulk fluid). The constants are in every pressure space offered, so the global area
+  is implied and not added again. Default space: continuous piecewise LINEAR pressure ("P1", one
+  DOF per mesh node) against the C1 cubic velocity; :func:`inf_sup` measures the discrete inf-sup
+  constant (tests/membrane_fem/test_dynamics.py, and the table in its docstring);
+* volume dV/dx (if the scene constrains it);
+* axial translation int zdot dS = 0 when membrane viscosity is the only dissipation (nothing else
+  resists a rigid translation along z; the area-weighted centroid then stays put).
+
+The KKT matrix [[D, L], [L^T, 0]] is dense (a few hundred unknowns) and solved by LU.
+W = xdot^T D xdot / 2 and dE/dt = dE/dx . xdot = -2 W exactly for the semi-discrete flow.
+
+:func:`modes`: linearised rates of a sphere's axisymmetric shape modes, the generalised
+eigenproblem K phi = gamma D phi on the null space of the constraints, K the Hessian of
+E + sigma S - p V with p = 2 sigma (R0 = 1), the eigenvector of mode l picked by its normal
+displacement's Legendre content (purity). Reference (amplitude rates, PHYSICS.md / Seifert 1997):
+gamma_l = (l-1)(l+2)[l(l+1) + sigma] / sum(D) with D_L2 = mu_hat,
+D_mem = 4 mu (l-1)(l+2)/(l(l+1)), D_bulk = mu_b (2l+1)(2l^2+2l-1)/(l(l+1)).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.polynomial import legendre
+
+from membrane_fem import dissipation as dis
+from membrane_fem import functionals as fn
+from membrane_fem.assembly import Tabulation
+from membrane_fem.geometry import HermiteCurve, make_nodes
+
+PRESSURE_SPACES = ("P0", "P1", "P2")
+DEFAULT_PRESSURE = "P1"
+#: default elements of :func:`modes`: measured (test_dynamics) to give every rate l = 2..8 to
+#: 1e-6 relative; L2 rates converge like h^6, those with local inextensibility like h^4
+DEFAULT_MODE_ELEMENTS = {"l2": 64, "local": 192}
+DISSIPATIONS = ("l2", "membrane", "stokes")
+
+
+# --- pressure space -------------------------------------------------------------------------------
+
+class PressureSpace:
+    """Pressure (membrane tension) space on the curve's mesh, tabulated on its quadrature points.
+
+    "P0": one constant per element; "P1": continuous piecewise linear (hats at the nodes);
+    "P2": continuous piecewise quadratic (nodes, then element midpoints).
+    ``psi`` (nloc, nelems, nqp), ``dofs`` (nloc, nelems), ``n`` the dimension.
+    """
+
+    def __init__(self, curve: HermiteCurve, kind: str = DEFAULT_PRESSURE):
+        if kind not in PRESSURE_SPACES:
+            raise ValueError(f"unknown pressure space {kind!r}; choose one of "
+                             f"{', '.join(PRESSURE_SPACES)}")
+        self.kind = kind
+        xi = curve.basis.X[0]  # reference points in [0, 1], shape (nqp,)
+        nel = curve.elements
+        ones = np.ones((nel, 1))
+        e = np.arange(nel)
+        if kind == "P0":
+            vals = [np.ones_like(xi)]
+            self.dofs = e[None, :]
+            self.n = nel
+        elif kind == "P1":
+            vals = [1.0 - xi, xi]
+            self.dofs = np.array([e, e + 1])
+            self.n = nel + 1
+        else:
+            vals = [(1.0 - xi) * (1.0 - 2.0 * xi), xi * (2.0 * xi - 1.0), 4.0 * xi * (1.0 - xi)]
+            self.dofs = np.array([e, e + 1, nel + 1 + e])
+            self.n = 2 * nel + 1
+        self.psi = np.array([ones * v[None, :] for v in vals])
+
+    def mass(self, dS: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """int psi_k psi_l dS, dense (n, n)."""
+        loc = np.einsum("keq,leq,eq->kle", self.psi, self.psi, dS * dx)
+        idx = self.dofs[:, None, :] * self.n + self.dofs[None, :, :]
+        return np.bincount(idx.ravel(), weights=loc.ravel(),
+                           minlength=self.n**2).reshape(self.n, self.n)
+
+
+# --- the flow ---------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Flow:
+    """The physics of one flow (reduced units: kappa = R0 = 1, time in the scene's unit).
+
+    ``dissipation`` any of "l2", "membrane", "stokes"; ``c0`` the (quenched) spontaneous
+    curvature; ``volume`` constrain the volume; viscosities mu_hat (L2), mu (membrane), mu_b
+    (bulk); ``pressure`` the pressure space of the local inextensibility.
+    """
+
+    dissipation: tuple = ("l2",)
+    c0: float = 0.0
+    volume: bool = True
+    mu_hat: float = 1.0
+    mu: float = 1.0
+    mu_b: float = 1.0
+    pressure: str = DEFAULT_PRESSURE
+
+    def __post_init__(self):
+        d = tuple(self.dissipation)
+        if not d or any(x not in DISSIPATIONS for x in d) or len(set(d)) != len(d):
+            raise ValueError(f"dissipation must be a non-empty list of distinct "
+                             f"{', '.join(DISSIPATIONS)}, got {list(self.dissipation)}")
+        object.__setattr__(self, "dissipation", d)
+
+    @property
+    def local_area(self) -> bool:
+        """Local inextensibility (membrane viscosity or bulk fluid) instead of the global area."""
+        return "membrane" in self.dissipation or "stokes" in self.dissipation
+
+    @property
+    def translation(self) -> bool:
+        return self.dissipation == ("membrane",)
+
+
+class FlowOperator:
+    """Assembles D, L and the force of a :class:`Flow` on one curve (mesh tabulated once)."""
+
+    def __init__(self, curve: HermiteCurve, flow: Flow):
+        self.curve, self.flow = curve, flow
+        self.tab = Tabulation(curve)
+        self.free = curve.free
+        self.pressure = PressureSpace(curve, flow.pressure) if flow.local_area else None
+        self.stokes = None
+        if "stokes" in flow.dissipation:
+            from membrane_fem.stokes import BulkDamping
+
+            self.stokes = BulkDamping(curve, flow.mu_b)
+
+    def damping(self, x: np.ndarray, q=None) -> np.ndarray:
+        """D (ndof, ndof), dense."""
+        q = self.curve.jet(x) if q is None else q
+        f = self.flow
+        D = self.tab.matrix(dis.coefficients(q, f.dissipation, f.mu_hat, f.mu))
+        if self.stokes is not None:
+            D = D + self.stokes.matrix(x)
+        return D
+
+    def constraints(self, x: np.ndarray, q=None) -> tuple[np.ndarray, list[str]]:
+        """L (ndof, m) and the column names (pressure columns are "p0", "p1", ...)."""
+        q = self.curve.jet(x) if q is None else q
+        cols, names = [], []
+        if self.pressure is not None:
+            ps = self.pressure
+            B = self.tab.mixed(ps.psi, ps.dofs, ps.n, dis.divergence_weights(q))
+            cols.append(B.T)
+            names += [f"p{k}" for k in range(ps.n)]
+        else:
+            cols.append(self.tab.vector(fn.area_density(fn.Jet1.variables(q)).g)[:, None])
+            names.append("area")
+        if self.flow.volume:
+            cols.append(self.tab.vector(fn.volume_density(fn.Jet1.variables(q)).g)[:, None])
+            names.append("volume")
+        if self.flow.translation:
+            G = np.zeros((6,) + q.shape[1:])
+            r, dr, dz = q[0], q[1], q[4]
+            G[3] = 2.0 * np.pi * r * np.sqrt(dr * dr + dz * dz)
+            cols.append(self.tab.vector(G)[:, None])
+            names.append("translation")
+        return np.hstack(cols), names
+
+    def force(self, x: np.ndarray, q=None) -> np.ndarray:
+        """-dE/dx (ndof,), E = (1/2) int (H - c0)^2 dS."""
+        q = self.curve.jet(x) if q is None else q
+        return -self.tab.vector(fn.energy_density(fn.Jet1.variables(q), c0=self.flow.c0).g)
+
+    def velocity(self, x: np.ndarray):
+        """(xdot (ndof,), multipliers (m,), W) of the constrained flow at x."""
+        q = self.curve.jet(x)
+        fr = self.free
+        D = self.damping(x, q)[np.ix_(fr, fr)]
+        L, _ = self.constraints(x, q)
+        L = L[fr]
+        f = self.force(x, q)[fr]
+        n, m = L.shape
+        K = np.zeros((n + m, n + m))
+        K[:n, :n] = D
+        K[:n, n:] = L
+        K[n:, :n] = L.T
+        sol = sla.solve(K, np.concatenate([f, np.zeros(m)]), assume_a="sym",
+                        check_finite=False)
+        xdot = np.zeros(self.curve.ndof)
+        xdot[fr] = sol[:n]
+        W = 0.5 * float(sol[:n] @ D @ sol[:n])
+        return xdot, sol[n:], W
+
+
+def flow_velocity(curve: HermiteCurve, x: np.ndarray, flow: Flow | None = None, **kw):
+    """(xdot (ndof,), multipliers, W) of the flow at configuration x (full DOF vector).
+
+    ``flow`` a :class:`Flow`, or its fields as keywords (dissipation, c0, volume, mu_hat, mu,
+    mu_b, pressure). For repeated calls build one :class:`FlowOperator` instead.
+    """
+    flow = Flow(**kw) if flow is None else flow
+    return FlowOperator(curve, flow).velocity(x)
+
+
+# --- inf-sup ------------------------------------------------------------------------------------------
+
+def inf_sup(curve: HermiteCurve, x: np.ndarray, kind: str = DEFAULT_PRESSURE) -> float:
+    """Discrete inf-sup constant of b(q, V) = int q div_s V dS on the free velocity DOFs:
+
+        beta = min_q max_V b(q, V) / (|q|_L2(S) |V|_X),  |V|_X^2 = int (2 d:d + |V|^2) dS,
+
+    i.e. beta^2 = smallest eigenvalue of B X^-1 B^T against the pressure mass matrix
+    (|V|_X is the membrane dissipation norm plus the L2 norm, which makes it a norm: the
+    dissipation alone vanishes on the axial translation).
+    """
+    tab = Tabulation(curve)
+    q = curve.jet(x)
+    ps = PressureSpace(curve, kind)
+    fr = curve.free
+    B = tab.mixed(ps.psi, ps.dofs, ps.n, dis.divergence_weights(q))[:, fr]
+    X = tab.matrix(dis.membrane_coefficients(q, 1.0) + dis.mass_coefficients(q))[np.ix_(fr, fr)]
+    r, dr, dz = q[0], q[1], q[4]
+    Mp = ps.mass(2.0 * np.pi * r * np.sqrt(dr * dr + dz * dz), curve.basis.dx)
+    S = B @ np.linalg.solve(X, B.T)
+    lam = sla.eigh(0.5 * (S + S.T), Mp, eigvals_only=True)
+    return float(np.sqrt(max(lam[0], 0.0)))
+
+
+# --- linearised modes of a sphere ---------------------------------------------------------------------
+
+def unit_sphere(curve: HermiteCurve) -> np.ndarray:
+    """Hermite interpolant of the unit sphere, r = sin(pi u), z = -cos(pi u) (arc length)."""
+    return curve.interpolate(lambda u: (np.sin(np.pi * u), -np.cos(np.pi * u),
+                                        np.pi * np.cos(np.pi * u), np.pi * np.sin(np.pi * u)))
+
+
+def discrete_sphere(curve: HermiteCurve, tol: float = 1e-10) -> np.ndarray:
+    """The discrete sphere: stationary point of E + sigma S at area 4 pi (Newton from the
+    interpolant, node-spacing parametrisation, which vanishes with its gradient at the uniform
+    arcs). Measured: the L2 rates from it converge like h^6, from the plain interpolant
+    (not stationary: its discrete energy gradient is O(h^4)) like h^4."""
+    from membrane_fem import constraints as cons
+    from membrane_fem.statics import Penalty, newton_kkt
+
+    sol = newton_kkt(curve, unit_sphere(curve), 0.0, Penalty(spacing=1.0),
+                     [cons.area(4.0 * np.pi), cons.translation()], tol=tol)
+    if not (sol.converged or sol.residual < 100.0 * tol):  # rounding floor on fine meshes
+        raise RuntimeError(f"discrete sphere did not converge: {sol.message}")
+    return sol.x
+
+
+def reference_rate(l: int, dissipation, tension=0.0, mu_hat=1.0, mu=1.0, mu_b=1.0) -> float:
+    """Amplitude rate of mode l of a quasi-spherical vesicle (R0 = kappa = 1), frictions added."""
+    ll = l * (l + 1.0)
+    Dsum = 0.0
+    if "l2" in dissipation:
+        Dsum += mu_hat
+    if "membrane" in dissipation:
+        Dsum += 4.0 * mu * (l - 1.0) * (l + 2.0) / ll
+    if "stokes" in dissipation:
+        Dsum += mu_b * (2.0 * l + 1.0) * (2.0 * l * l + 2.0 * l - 1.0) / ll
+    return (l - 1.0) * (l + 2.0) * (ll + tension) / Dsum
+
+
+def _normal_legendre(curve, x, vecs, lmax, npts=200):
+    """Legendre content of the normal displacement of each column of vecs (ndof, k) on the
+    sphere x: (purity (lmax+1, k), normal fraction (k,))."""
+    t, w = legendre.leggauss(npts)
+    u = 0.5 * (t + 1.0)  # u = theta / pi on the sphere interpolant
+    wu = 0.5 * w
+    r, z, dr, dz = curve.evaluate(x, u)
+    a = np.hypot(dr, dz)
+    nr, nz = -dz / a, dr / a
+    dS = r * a  # 2 pi dropped: ratios only
+    out = []
+    dn_all, tot_all = [], []
+    for k in range(vecs.shape[1]):
+        rr, zz, _, _ = curve.evaluate(vecs[:, k], u)
+        dn = nr * rr + nz * zz
+        dn_all.append(dn)
+        tot_all.append(np.sum((rr * rr + zz * zz) * dS * wu))
+    dn_all = np.array(dn_all)  # (k, npts)
+    zeta = -np.cos(np.pi * u)
+    P = np.array([legendre.legval(zeta, np.eye(lmax + 1)[l]) for l in range(lmax + 1)])
+    norm2 = np.sum(dn_all**2 * dS * wu, axis=1)
+    coef = (dn_all * dS * wu) @ P.T  # (k, lmax+1): int dn P_l dS
+    pn = np.array([np.sum(P[l] ** 2 * dS * wu) for l in range(lmax + 1)])
+    purity = (coef**2 / pn[None, :]) / np.maximum(norm2, 1e-300)[:, None]
+    return purity.T, norm2 / np.maximum(np.array(tot_all), 1e-300)
+
+
+def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, scene=None,
+          pressure=DEFAULT_PRESSURE) -> dict:
+    """Linearised amplitude rates of the sphere's axisymmetric modes l = 2..lmax (module doc).
+
+    Unit material constants (kappa = R0 = mu_hat = mu = mu_b = 1) unless ``scene`` (a Scene,
+    TOML path or shipped name) gives them: then its viscosities in its reduced time unit
+    (:func:`membrane_fem.relaxation.reduced_viscosities`) and rates in 1/tau. ``degree`` must be
+    None or 3 (cubic Hermite). Returns solver, rates, reference, relative_error, purity (the
+    Legendre purity of the chosen eigenvector's normal displacement), elements, degree, pressure
+    space, dissipation, tension, pressure (= 2 sigma), seconds.
+    """
+    t0 = time.perf_counter()
+    dissipation = tuple(dissipation)
+    if degree is not None and degree != 3:
+        raise ValueError(f"the FEM solver uses cubic Hermite elements: degree must be 3, got {degree}")
+    if int(lmax) != lmax or lmax < 2:
+        raise ValueError(f"lmax must be an integer >= 2, got {lmax}")
+    if not np.isfinite(tension):
+        raise ValueError(f"tension must be finite, got {tension}")
+    if elements is None:
+        n = DEFAULT_MODE_ELEMENTS["l2" if dissipation == ("l2",) else "local"]
+    else:
+        n = int(elements)
+    if n < max(4, lmax):
+        raise ValueError(f"need at least max(4, lmax) = {max(4, lmax)} elements, got {n}")
+    visc = {"mu_hat": 1.0, "mu": 1.0, "mu_b": 1.0}
+    if scene is not None:
+        from membrane_fem.relaxation import reduced_viscosities
+        from vesicle_common.scenes import load
+
+        visc = reduced_viscosities(load(scene))
+    flow = Flow(dissipation=dissipation, c0=0.0, volume=True, pressure=pressure, **visc)
+    curve = HermiteCurve(make_nodes(n))
+    x = discrete_sphere(curve)
+    p = 2.0 * tension
+    op = FlowOperator(curve, flow)
+    fr = curve.free
+    K = (fn.hessian(curve, x, "energy") + tension * fn.hessian(curve, x, "area")
+         - p * fn.hessian(curve, x, "volume")).toarray()[np.ix_(fr, fr)]
+    D = op.damping(x)[np.ix_(fr, fr)]
+    L, _ = op.constraints(x)
+    Z = sla.null_space(L[fr].T, rcond=1e-10)
+    Kz = Z.T @ K @ Z
+    Dz = Z.T @ D @ Z
+    gam, vec = sla.eigh(0.5 * (Kz + Kz.T), 0.5 * (Dz + Dz.T))
+    full = np.zeros((curve.ndof, vec.shape[1]))
+    full[fr] = Z @ vec
+    purity, normal = _normal_legendre(curve, x, full, lmax)
+    rates, ref, err, pur = {}, {}, {}, {}
+    for l in range(2, lmax + 1):
+        k = int(np.argmax(purity[l] * normal))
+        rates[str(l)] = float(gam[k])
+        ref[str(l)] = reference_rate(l, dissipation, tension, **visc)
+        err[str(l)] = abs(rates[str(l)] / ref[str(l)] - 1.0)
+        pur[str(l)] = float(purity[l, k])
+    return {"solver": "fem", "rates": rates, "reference": ref, "relative_error": err,
+            "purity": pur, "elements": n, "degree": 3, "pressure_space": pressure,
+            "dissipation": list(dissipation), "tension": float(tension), "pressure": p,
+            "viscosities": visc,
+            "rate_units": "amplitude rate, kappa/(mu R0^2) (membrane), kappa/(mu_hat R0^4) "
+                          "(l2), kappa/(mu_b R0^3) (stokes); unit constants unless a scene",
+            "seconds": time.perf_counter() - t0}

@@ -1,0 +1,89 @@
+"""The FEM flow: KKT velocity identities, inf-sup stability of the pressure space, and the
+linearised rates of the sphere against the quasi-spherical theory."""
+import numpy as np
+import pytest
+
+from membrane_fem import functionals as fn
+from membrane_fem.dynamics import Flow, FlowOperator, inf_sup, modes, unit_sphere
+from membrane_fem.geometry import HermiteCurve, make_nodes
+from membrane_fem.statics import spheroid
+
+
+@pytest.fixture(scope="module")
+def prolate():
+    curve = HermiteCurve(make_nodes(16))
+    return curve, spheroid(curve, 0.8, "prolate")
+
+
+FLOWS = [Flow(("l2",), c0=0.5, volume=True), Flow(("l2",), volume=False),
+         Flow(("membrane",), volume=True), Flow(("membrane",), c0=1.0, volume=False),
+         Flow(("l2", "membrane"), volume=True, mu_hat=3.0, mu=0.5)]
+
+
+@pytest.mark.parametrize("flow", FLOWS, ids=lambda f: "+".join(f.dissipation) + f"-v{f.volume}")
+def test_flow_energy_identity_and_constraints(prolate, flow):
+    """dE/dt = grad E . xdot = -2 W and L^T xdot = 0 to round-off (semi-discrete flow)."""
+    curve, x = prolate
+    op = FlowOperator(curve, flow)
+    xdot, lam, W = op.velocity(x)
+    dE = fn.gradient(curve, x, "energy", c0=flow.c0) @ xdot
+    assert W > 0 and abs(dE + 2.0 * W) < 1e-11 * W
+    L, names = op.constraints(x)
+    assert np.max(np.abs(L.T @ xdot)) < 1e-11 * np.max(np.abs(L)) * np.max(np.abs(xdot))
+    assert np.all(xdot[curve.fixed] == 0.0)
+    # translating the shape along z changes nothing
+    xs = x.copy()
+    xs[curve.z_value] += 0.3
+    assert np.allclose(op.velocity(xs)[0], xdot, rtol=0, atol=1e-10 * np.abs(xdot).max())
+
+
+def test_membrane_flow_keeps_the_area_element_and_centroid(prolate):
+    """Local inextensibility (P1 tension): int psi_k div V dS = 0 for every hat psi_k; with
+    membrane viscosity alone the area-weighted centroid does not move."""
+    curve, x = prolate
+    op = FlowOperator(curve, Flow(("membrane",), volume=False))
+    xdot, _, _ = op.velocity(x)
+    assert "translation" in op.constraints(x)[1]
+    zS = fn.gradient(curve, x, "zmoment") @ xdot
+    assert abs(zS) < 1e-12 * np.abs(xdot).max()
+
+
+@pytest.mark.parametrize("kind", ["P0", "P1", "P2"])
+def test_inf_sup_constant_does_not_collapse(prolate, kind):
+    """Measured beta_h on the sphere (8..64 elements): P0 0.829, P1 0.894, P2 0.706, constant to
+    3 digits; on the prolate v = 0.8 the same within a few percent."""
+    betas = []
+    for n in (8, 16, 32, 64):
+        curve = HermiteCurve(make_nodes(n))
+        betas.append(inf_sup(curve, spheroid(curve, 0.8, "prolate"), kind))
+    betas = np.array(betas)
+    assert betas.min() > 0.5 and betas[-1] > 0.98 * betas[0]
+
+
+# measured relative errors of the default resolution (64 elements for l2, 192 with local
+# inextensibility), max over l = 2..8: l2 7.3e-7, membrane 6.2e-7, l2+membrane 5.8e-7
+@pytest.mark.parametrize("dissipation", [("l2",), ("membrane",), ("l2", "membrane")])
+@pytest.mark.parametrize("tension", [0.0, 2.0])
+def test_sphere_rates_match_quasi_spherical_theory(dissipation, tension):
+    res = modes(dissipation, tension, lmax=8)
+    assert res["solver"] == "fem" and set(res["rates"]) == {str(l) for l in range(2, 9)}
+    assert max(res["relative_error"].values()) < 1e-6
+    assert min(res["purity"].values()) > 0.999
+
+
+def test_rates_converge_h4_with_inextensibility():
+    """Measured: membrane rate errors fall like h^4 (l = 2: 2.0e-6 at 64, 4.1e-7 at 96);
+    the L2 rates like h^6."""
+    e = [modes(("membrane",), 0.0, lmax=4, elements=n)["relative_error"]["2"] for n in (32, 64)]
+    assert 3.5 < np.log2(e[0] / e[1]) < 4.5
+    e = [modes(("l2",), 0.0, lmax=4, elements=n)["relative_error"]["4"] for n in (16, 32)]
+    assert np.log2(e[0] / e[1]) > 5.0
+
+
+def test_modes_input_errors():
+    with pytest.raises(ValueError):
+        modes(("l2",), degree=5)
+    with pytest.raises(ValueError):
+        modes(("viscous",))
+    with pytest.raises(ValueError):
+        modes(("l2",), lmax=8, elements=4)
