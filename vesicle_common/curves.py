@@ -9,7 +9,9 @@ ValueError) and at every output time (a problem is a numerical failure of the ru
 :func:`mean_curvature` is H = k1 + k2 (PHYSICS.md: k1 = b / a^3, k2 = z' / (r a), sphere of
 radius R: H = 2/R) from the samples alone, by second-order finite differences in the sample
 index (np.gradient), with the pole limit k2 -> k1. It is the fallback for models that give no
-fields of their own; its error is O(du^2) inside and O(du) at the poles.
+fields of their own; its error is O(du^2), at the poles too (measured in the tests on a
+non-uniformly parametrised ellipse: 4.4e-3, 1.1e-3, 2.8e-4 inside and 1.7e-2, 4.3e-3, 1.1e-3 at
+the poles for 101, 201, 401 samples).
 """
 from __future__ import annotations
 

@@ -21,6 +21,20 @@ SplineModel`; FEM: ``membrane_fem.relaxation``), an object with
 ``arrays() -> dict``           extra arrays for trajectory.npz (e.g. knots, degree)
 =============================  =================================================================
 
+and optionally (looked up with getattr; a model without them still runs):
+
+=============================  =================================================================
+``fields(y, m) -> dict``       point fields name -> (m,) array on the samples of ``meridian(y,
+                               m)`` for the VTU surfaces (the spline model: H, v_n, v_t,
+                               tension, traction, :mod:`spline_ref.fields`). Without it the
+                               surfaces carry H alone, from the sampled meridian
+                               (:func:`vesicle_common.curves.mean_curvature`)
+``get_state() / set_state(d)`` model state that changes during a run (for checkpoints; a dict
+                               of arrays and numbers). Without it the model is taken to be
+                               stateless: rebuilt from the scene it must give the same y0 (checked
+                               bit for bit on resume)
+=============================  =================================================================
+
 Units. Lengths are reduced by R0 (the initial shape has area 4 pi), energies by kappa, time by
 the scene's viscous time tau (:meth:`vesicle_common.scenes.Scene.viscous_time`). Energies are
 reported as e = E / (8 pi kappa), times in seconds (``*_s``) and reduced (``*_reduced`` = t / tau).
@@ -45,7 +59,44 @@ Outputs in ``out`` (default ``runs/<name>``):
 * ``summary.json`` (also returned): status ("finished", "stalled", or "failed: <reason>"),
   message, final_energy, relaxation_time (s), energy_identity_error, area_error, volume_error,
   steps, rejected, nfev, njev, seconds (wall) and more, see :func:`run`;
-* ``energy.png`` (e(t), W(t) log-log, log(e - e_inf) with the fitted line) and ``shapes.png``.
+* ``energy.png`` (e(t), W(t) log-log, log(e - e_inf) with the fitted line) and ``shapes.png``;
+* ``surface/surface_NNNN.vtu`` + ``surface/surface.pvd`` (times in s): the surface of revolution
+  (:mod:`verification.surface`: watertight, outward oriented) at the output times (at most
+  :data:`SURFACE_MAX`, every k-th then, the last always) with the point fields of the model's
+  ``fields`` (module table above); ``summary["surface"]`` says which outputs and fields;
+* ``checkpoint.npz`` (:mod:`vesicle_common.checkpoint`): see below.
+Every file is written to a temporary name and moved into place (``os.replace``): a run killed at
+any moment leaves complete files (older ones, possibly) and no half-written one.
+
+Checkpoints. Every :data:`CHECKPOINT_STEPS` accepted steps or :data:`CHECKPOINT_SECONDS` of wall
+time (whichever first; :func:`options` overrides both), at the start of a step, the driver writes
+``checkpoint.npz``: the integrator's state (:meth:`Integrator.get_state`: t, y, h, the output
+time it is heading for, counters, rejection flags and the method's history - BDF2's previous step
+and f values, the Jacobians, Radau's previous stages), the trajectory so far (the output lists
+and the per-step lists), the projection drifts, the wall time used, the scene (without
+max_steps / max_wall, which may be raised before resuming) and y0. There is no random number in
+a run. ``run(..., resume=True)`` (CLI ``vesicle relax SCENE --out DIR --resume``) rebuilds the
+model from the scene, checks the scene and y0 against the checkpoint (ValueError if they
+differ), restores the integrator without evaluating f and continues: the resumed run takes the
+same steps as the uninterrupted one, so its final energy and step counts are identical (tested by
+killing a ``vesicle relax`` process with SIGKILL). A finished run's checkpoint holds its final
+state; resuming it rewrites the outputs. A fresh run deletes an old checkpoint in its folder.
+Ctrl-C (KeyboardInterrupt) rolls back the unfinished step, writes the checkpoint and the partial
+outputs (status "interrupted") and re-raises (the CLI exits 130).
+
+Failures. Before integrating, the initial meridian is checked (:func:`curves.problem`: open,
+touching or crossing the axis, crossing itself, non-finite): ValueError (bad input, exit 2).
+During the run: a step-size collapse or a non-finite step (the integrator's failure), an exception
+in the model ("failed: model error"), and at every output time a non-finite state, energy or
+dissipation or a curve that crosses the axis or itself stop the run with status "failed: ...".
+The trajectory and the checkpoint then end at the last good state (the last output time that
+passed the checks, or the last accepted step for a failure inside a step); the summary's message
+says where and why (the CLI exits 1). max_steps / max_wall keep the current state.
+
+Progress: a live line on stderr (simulated time in s, e, step size, steps, rejected), rewritten
+in place at most once per :data:`PROGRESS_TTY_SECONDS` when stderr is a terminal, a plain line
+every :data:`PROGRESS_LOG_SECONDS` otherwise; nothing with ``quiet`` (the CLI's --quiet and
+--json).
 
 Relaxation time: the ENERGY decay time tau_E from a least-squares line through log(e - e_inf)
 against t, e_inf the final energy or its Aitken extrapolation (:func:`asymptotic_energy`), on the
@@ -317,7 +368,8 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
 
     progress = _Progress(quiet, sc.name)
     last_ck = (solver.nsteps, time.perf_counter())
-    good = snapshot() if status is None else None  # the last state that passed the checks
+    resumed_final = status  # a checkpoint of a finished run: nothing to integrate
+    good = snap = snapshot()  # the last state that passed the checks; the loop-top state
     try:
         while status is None:
             snap = snapshot()
@@ -325,6 +377,16 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                     time.perf_counter() - last_ck[1] >= ck_seconds:
                 save_checkpoint(snap)
                 last_ck = (solver.nsteps, time.perf_counter())
+            if solver.nsteps >= itg.max_steps:
+                status, message = "failed: max_steps", f"max_steps = {itg.max_steps} reached"
+                break
+            if time.perf_counter() - wall0 > itg.max_wall:
+                status = "failed: max_wall"
+                message = (f"wall-clock limit {itg.max_wall:g} s reached at t = "
+                           f"{solver.t * tau:.4e} s"
+                           + (f" (last step {tr['step_h'][-1] * tau:.2e} s)" if tr["step_h"]
+                              else ""))
+                break
             t_before = solver.t
             try:
                 solver.step()
@@ -348,16 +410,6 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
             progress.update(f"t = {solver.t * tau:.4e} s  e = {tr['E'][-1]:.10f}  "
                             f"h = {(solver.t - t_before) * tau:.2e} s  steps {solver.nsteps} "
                             f"(rejected {solver.nrejected})")
-            if solver.nsteps >= itg.max_steps and solver.status == "running":
-                status, message = "failed: max_steps", f"max_steps = {itg.max_steps} reached"
-                good = None
-                break
-            if time.perf_counter() - wall0 > itg.max_wall:
-                status = "failed: max_wall"
-                message = (f"wall-clock limit {itg.max_wall:g} s reached at t = "
-                           f"{solver.t * tau:.4e} s (last step {tr['step_h'][-1] * tau:.2e} s)")
-                good = None
-                break
             if solver.status != "finished":
                 continue
             # an output time: check the state before keeping it
@@ -406,10 +458,12 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
         _finish(summary, outdir, sc, _arrays(model, tr, proj, tau), model, tr["Y"],
                 want_surfaces)
         raise
-    if status.startswith("failed") and good is not None:
+    if status.startswith("failed: max_"):
+        save_checkpoint()  # a limit: the current state, resumable with a larger limit
+    elif status.startswith("failed"):
         restore(good)  # keep the last good state: trajectory and checkpoint end there
-        save_checkpoint(good)
-    else:
+        save_checkpoint()
+    elif resumed_final is None:
         save_checkpoint(st=status, msg=message)
     progress.done(f"{status}: t = {solver.t * tau:.4e} s  e = {tr['E'][-1]:.10f}  "
                   f"steps {solver.nsteps}")
