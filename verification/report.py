@@ -1,33 +1,50 @@
-"""The package's main job (``vesicle verify``): equilibrium shapes by every solver, side by side.
+"""The package's main job (``vesicle verify``): the verification report.
 
-For now (the full report with convergence studies, dynamics and stability maps is the subject of a
-later issue) it computes the canonical cases of :mod:`verification.cases` with each installed
-solver, prints a table of e, tension and pressure with each solver's difference from the
-reference solver, and writes into ``out``:
+``vesicle verify [--quick | --full] [--out DIR] [--strict] [--serial | --scheduler ADDRESS]``
+writes into ``DIR`` (default ``verification-report``) a self-contained report:
 
-* ``summary.md``: the same table in Markdown,
-* ``results.json``: every solver's full result dictionary per case,
-* ``shapes.png``: the meridians of all cases, one panel each, every solver overlaid.
+* ``index.html``: a static page (no JavaScript, no external resources) with a header (package
+  version, git revision, machine, date, wall time of each section), then one section per study:
+  figures (PNG, relative links), tables, claims with PASS/FAIL and captions;
+* one folder per section with its PNG figures and the data behind each (CSV or JSON);
+* ``summary.md``: the claims and tables in Markdown; ``results.json``: every raw result;
+* ``screenshot.png``: the page rendered by headless chromium, when chromium is installed
+  (:mod:`verification.screenshot` also checks that every ``<img>`` is a valid PNG).
 
-Every number written comes from this run. The verdict (PASS: every solve converged and agrees with
-the reference to the tolerance stated) is printed and written; the exit status is 0 once the
-report is written, or with ``strict`` 1 on FAIL.
+The first section computes the canonical cases of :mod:`verification.cases` with each installed
+solver and compares e, tension and pressure with the reference solver (PASS: every solve
+converged and agrees with the reference to TOLERANCE in e); the table is also printed. The
+other sections are the studies of :mod:`verification.studies`, in that package's order; a study
+that is not installed, or raises, becomes a section that says so (the report is still written).
+
+Every case of every section runs through :mod:`verification.sweeps`: one Dask ``LocalCluster``
+(2 worker processes x 1 thread) for the whole report by default, an existing scheduler with
+``--scheduler``, or a plain loop with ``--serial``; the results do not depend on which.
+Every number written comes from this invocation. The exit status is 0 once the report is
+written, or with ``--strict`` 1 if any claim failed or a present study raised.
 """
 from __future__ import annotations
 
+import datetime
 import importlib
+import importlib.util
 import json
 import os
+import pathlib
 import platform
 import subprocess
 import sys
 import time
+import traceback
 
 import numpy as np
 
 from verification.cases import STATIC_CASES
 
-#: (solver name, module, keyword arguments) run by the default job
+NAME = "equilibrium"
+TITLE = "Equilibrium shapes: every solver against the reference"
+
+#: (solver name, module, keyword arguments) of the canonical comparison
 SOLVERS = (
     ("reference", "verification.reference", {}),
     ("spline", "spline_ref.statics", {"elements": 64, "degree": 5}),
@@ -42,114 +59,145 @@ def _git_revision() -> str:
         here = os.path.dirname(os.path.abspath(__file__))
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here,
                              capture_output=True, text=True, timeout=5)
-        return out.stdout.strip() or "unknown"
+        rev = out.stdout.strip() or "unknown"
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=here, capture_output=True, text=True, timeout=5).stdout
+        return rev + (" (with uncommitted changes)" if dirty.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 
 
-def _solve(module, kwargs, case):
-    branch, v, c0 = case
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("vesicle-relax")
+    except Exception:
+        return "unknown"
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+# ------------------------------------------------------------------------------ first section
+# (a study in the sense of verification.studies, so that its solves run through the sweeps too)
+def cases(level: str) -> list[dict]:
+    """The canonical cases x installed solvers (quick: the three c0 = 0 cases)."""
+    chosen = STATIC_CASES[:3] if level == "quick" else STATIC_CASES
+    out = []
+    for branch, v, c0 in chosen:
+        for name, modname, kwargs in SOLVERS:
+            if importlib.util.find_spec(modname.split(".")[0]) is None:
+                continue
+            out.append({"branch": branch, "v": v, "c0": c0, "solver": name, "module": modname,
+                        "kwargs": dict(kwargs)})
+    return out
+
+
+def run_case(case: dict) -> dict:
+    """One canonical solve: the solver's result dict plus an outline (r, z at 400 values of u)."""
+    module = importlib.import_module(case["module"])
     t0 = time.perf_counter()
     try:
-        res = module.equilibrium(v, c0, branch, **kwargs)
+        res = module.equilibrium(case["v"], case["c0"], case["branch"], **case["kwargs"])
     except ValueError as exc:
-        return {"converged": False, "message": str(exc), "seconds": time.perf_counter() - t0}, None
-    d = res.to_dict()
+        return {"converged": False, "message": str(exc), "seconds": time.perf_counter() - t0}
+    d = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in res.to_dict().items()}
+    d = {k: v for k, v in d.items() if isinstance(v, (int, float, str, bool, type(None)))}
     d["seconds"] = time.perf_counter() - t0
-    return d, res
-
-
-def main(quick: bool = False, full: bool = False, out: str = "verification-report",
-         strict: bool = False) -> int:
-    os.makedirs(out, exist_ok=True)
-    t_start = time.perf_counter()
-    cases = STATIC_CASES[:3] if quick else STATIC_CASES
-    solvers = []
-    for name, modname, kwargs in SOLVERS:
+    if d.get("converged"):
         try:
-            solvers.append((name, importlib.import_module(modname), kwargs))
-        except ImportError as exc:
-            print(f"[skip] solver {name}: {exc}", file=sys.stderr)
-    results = {}
-    shapes = {}
-    n_total = len(cases) * len(solvers)
-    k = 0
-    for case in cases:
-        key = f"{case[0]} v={case[1]} c0={case[2]}"
-        results[key] = {}
-        for name, module, kwargs in solvers:
-            k += 1
-            print(f"[{k}/{n_total}] {name:9s} {key}", file=sys.stderr, flush=True)
-            d, res = _solve(module, kwargs, case)
-            results[key][name] = d
-            if res is not None and d.get("converged"):
-                try:
-                    u = np.linspace(0.0, 1.0, 400)
-                    shapes[(key, name)] = res.sample(u)
-                except Exception as exc:  # sampling is a convenience: never fail the run on it
-                    print(f"  (no outline from {name}: {exc})", file=sys.stderr)
+            r, z = res.sample(np.linspace(0.0, 1.0, 400))
+            d["outline"] = {"r": [float(x) for x in r], "z": [float(x) for x in z]}
+        except Exception as exc:  # an outline is a convenience: never fail the run on it
+            d["outline_error"] = str(exc)
+    return d
 
-    ok = True
+
+def _case_key(c):
+    return f"{c['branch']} v={c['v']} c0={c['c0']}"
+
+
+def summarise(results, out) -> dict:
+    """Table of every canonical solve, the agreement claims and ``shapes.png``."""
+    per = {}
+    for c, d in results:
+        per.setdefault(_case_key(c), {})[c["solver"]] = d
     head = ["case", "solver", "e", "|e - e_ref|", "tension", "pressure", "elements", "degree",
             "seconds", "converged"]
-    rows = []
-    for key, per in results.items():
-        ref = per.get("reference", {})
-        for name, d in per.items():
+    rows, claims = [], []
+    for key, solv in per.items():
+        ref = solv.get("reference", {})
+        for name, d in solv.items():
             e = d.get("energy")
             diff = ""
             if name != "reference" and ref.get("converged") and d.get("converged"):
                 dd = abs(e - ref["energy"])
                 diff = f"{dd:.1e}"
-                ok &= dd < TOLERANCE
-            ok &= bool(d.get("converged"))
+                claims.append({"claim": f"{key}: {name} agrees with the reference in e",
+                               "measured": float(f"{dd:.3e}"), "tolerance": TOLERANCE,
+                               "pass": bool(dd < TOLERANCE)})
+            elif name != "reference":
+                claims.append({"claim": f"{key}: {name} converged",
+                               "measured": str(d.get("message", "not converged")),
+                               "tolerance": None, "pass": False})
             rows.append([key, name, f"{e:.12f}" if e is not None else "-", diff,
-                         f"{d.get('tension', float('nan')):.8f}",
-                         f"{d.get('pressure', float('nan')):.8f}",
+                         _fmt(d.get("tension"), ".8f"), _fmt(d.get("pressure"), ".8f"),
                          str(d.get("elements", "")), str(d.get("degree", "")),
                          f"{d.get('seconds', 0):.2f}", str(d.get("converged"))])
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+        if not ref.get("converged"):
+            claims.append({"claim": f"{key}: the reference converged", "measured": "no",
+                           "tolerance": None, "pass": False})
+    _plot(per, out / "shapes.png")
+    outlines = {k: {n: d.get("outline") for n, d in s.items()} for k, s in per.items()}
+    with open(out / "shapes.json", "w") as fh:
+        json.dump(outlines, fh)
+    return {"figures": [{"file": "shapes.png", "data": "shapes.json",
+                         "caption": "Meridians of the canonical cases, every solver overlaid "
+                                    "(centred at mid-height)."}],
+            "tables": [{"caption": f"Canonical cases (reduced units: e = E / 8 pi kappa, tension "
+                                   f"sigma R0^2/kappa, pressure p R0^3/kappa); tolerance "
+                                   f"{TOLERANCE:g} in e", "columns": head, "rows": rows}],
+            "claims": claims, "markdown": ""}
+
+
+def _fmt(x, spec):
+    return format(x, spec) if isinstance(x, (int, float)) and x is not None else "-"
+
+
+def _print_table(table):
+    head, rows = table["columns"], table["rows"]
+    widths = [max(len(h), *(len(str(r[i])) for r in rows)) for i, h in enumerate(head)]
     line = "  ".join(h.ljust(w) for h, w in zip(head, widths))
     print(line)
     print("-" * len(line))
     for r in rows:
-        print("  ".join(c.ljust(w) for c, w in zip(r, widths)))
-    wall = time.perf_counter() - t_start
-    verdict = "PASS" if ok else "FAIL"
-    print(f"\n{verdict}: every solve converged and agrees with the reference to {TOLERANCE:g} in e"
-          if ok else f"\n{verdict}: see the table (tolerance {TOLERANCE:g} in e)")
-    print(f"wall time {wall:.1f} s; report in {os.path.abspath(out)}")
-
-    header = (f"package vesicle-relax, git {_git_revision()}, python {platform.python_version()}, "
-              f"{platform.machine()} {os.cpu_count()} cores, wall {wall:.1f} s")
-    with open(os.path.join(out, "summary.md"), "w") as fh:
-        fh.write("# Equilibrium shapes: solvers against the reference\n\n")
-        fh.write(header + "\n\n")
-        fh.write("| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n")
-        for r in rows:
-            fh.write("| " + " | ".join(r) + " |\n")
-        fh.write(f"\n**{verdict}** (tolerance {TOLERANCE:g} in e = E / 8 pi kappa)\n")
-    with open(os.path.join(out, "results.json"), "w") as fh:
-        json.dump({"header": header, "tolerance": TOLERANCE, "results": results}, fh, indent=1,
-                  default=float)
-    _plot(shapes, list(results), [s[0] for s in solvers], os.path.join(out, "shapes.png"))
-    return 0 if (ok or not strict) else 1
+        print("  ".join(str(c).ljust(w) for c, w in zip(r, widths)))
 
 
-def _plot(shapes, keys, names, path):
+def _plot(per, path):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    keys = list(per)
     fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.6), squeeze=False)
     styles = {"reference": ("k", "-", 2.5), "spline": ("tab:blue", "--", 1.5),
               "fem": ("tab:orange", ":", 1.5)}
     for ax, key in zip(axes[0], keys):
-        for name in names:
-            if (key, name) not in shapes:
+        for name, d in per[key].items():
+            if not d.get("outline"):
                 continue
-            r, z = shapes[(key, name)]
+            r, z = np.array(d["outline"]["r"]), np.array(d["outline"]["z"])
             zc = 0.5 * (np.max(z) + np.min(z))
             col, ls, lw = styles.get(name, ("gray", "-", 1))
             ax.plot(r, z - zc, color=col, ls=ls, lw=lw, label=name)
@@ -164,16 +212,187 @@ def _plot(shapes, keys, names, path):
     plt.close(fig)
 
 
+# ------------------------------------------------------------------------------ the report
+def _section(name, title, level, runner, out_root, verbose):
+    """Run one study; a dict with status ok / missing / failed, its summary and raw results."""
+    from verification import studies
+
+    t0 = time.perf_counter()
+    sec = {"name": name, "title": title, "status": "ok", "figures": [], "tables": [],
+           "claims": [], "markdown": "", "message": "", "results": [], "cases": 0}
+    try:
+        module = sys.modules[__name__] if name == NAME else studies.load(name)
+        sec["title"] = getattr(module, "TITLE", title)
+        folder = out_root / name
+        folder.mkdir(parents=True, exist_ok=True)
+        if verbose:
+            print(f"== {sec['title']}", file=sys.stderr, flush=True)
+        results = runner(module)
+        sec["cases"] = len(results)
+        sec["results"] = results
+        summary = module.summarise(results if name != NAME else
+                                   list(zip(module.cases(level), results)), folder)
+        for f in summary.get("figures", []):
+            f = dict(f)
+            for k in ("file", "data"):
+                if f.get(k):
+                    f[k] = f"{name}/{f[k]}"
+            sec["figures"].append(f)
+        sec["tables"] = list(summary.get("tables", []))
+        sec["claims"] = [dict(c, **{"pass": bool(c.get("pass"))})
+                         for c in summary.get("claims", [])]
+        sec["markdown"] = summary.get("markdown", "") or ""
+    except studies.StudyUnavailable as exc:
+        sec.update(status="missing", message=str(exc))
+    except Exception as exc:
+        sec.update(status="failed", message=f"{type(exc).__name__}: {exc}",
+                   traceback=traceback.format_exc(limit=6))
+        if verbose:
+            print(f"   section {name} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+    sec["seconds"] = time.perf_counter() - t0
+    return sec
+
+
+def header_info(level, wall=None, mode="local cluster") -> dict:
+    return {"package": "vesicle-relax", "version": _version(), "git": _git_revision(),
+            "python": platform.python_version(), "platform": platform.platform(),
+            "machine": platform.machine(), "cpu": _cpu_model(), "cpus": os.cpu_count(),
+            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+            "level": level, "runner": mode, "wall_seconds": wall,
+            "command": "vesicle verify " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 and
+                       sys.argv[1] == "verify" else "verification.report.main"}
+
+
+def main(quick: bool = False, full: bool = False, out: str = "verification-report",
+         strict: bool = False, serial: bool = False, scheduler: str | None = None,
+         quiet: bool = False, studies_only=None, screenshot: bool = True) -> int:
+    """Write the report into ``out``; see the module docstring. ``studies_only``: names of the
+    studies to run (default: all of :data:`verification.studies.STUDIES`), for tests."""
+    from verification import html, studies, sweeps
+
+    level = "quick" if quick else ("full" if full else "default")
+    out_root = pathlib.Path(out)
+    out_root.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    mode = "serial" if serial else (f"scheduler {scheduler}" if scheduler else
+                                    f"local cluster ({sweeps.LOCAL_WORKERS} processes x 1 thread)")
+    names = [NAME] + [s for s in studies.STUDIES if studies_only is None or s in studies_only]
+    sections = []
+    with sweeps.dask_client(scheduler=scheduler, serial=serial) as client:
+        def runner(module):
+            return sweeps.run_sweep(module, level, serial=serial, client=client,
+                                    progress=not quiet)
+
+        for name in names:
+            sections.append(_section(name, name, level, runner, out_root, not quiet))
+            if name == NAME and sections[-1]["tables"]:
+                _print_table(sections[-1]["tables"][0])
+    wall = time.perf_counter() - t_start
+    head = header_info(level, wall, mode)
+
+    shot = {"status": "skipped", "message": "screenshot not requested"}
+    from verification import screenshot as shotmod
+
+    browser = shotmod.find_chromium() if screenshot else None
+    html.write_index(out_root, head, sections, screenshot="screenshot.png" if browser else None)
+    if screenshot:
+        if browser is None:
+            shot = {"status": "skipped", "message": "screenshot skipped: chromium not found"}
+        else:
+            shot = shotmod.check(out_root / "index.html", out_root / "screenshot.png",
+                                 browser=browser)
+        if not quiet or shot["status"] == "failed":
+            print(shot["message"], file=sys.stderr)
+
+    ok = all(c["pass"] for s in sections for c in s["claims"])
+    ok &= all(s["status"] != "failed" for s in sections)
+    ok &= shot["status"] != "failed"
+    verdict = "PASS" if ok else "FAIL"
+    _write_summary(out_root / "summary.md", head, sections, shot, verdict)
+    with open(out_root / "results.json", "w") as fh:
+        json.dump({"header": head, "verdict": verdict, "screenshot": shot,
+                   "tolerance_equilibrium": TOLERANCE, "sections": sections}, fh, indent=1,
+                  default=_json_default)
+    n_claims = sum(len(s["claims"]) for s in sections)
+    n_fail = sum(not c["pass"] for s in sections for c in s["claims"])
+    print(f"\n{verdict}: {n_claims - n_fail}/{n_claims} claims pass; sections: "
+          + ", ".join(f"{s['name']} {s['status']} {s['seconds']:.1f} s" for s in sections))
+    for s in sections:
+        for c in s["claims"]:
+            if not c["pass"]:
+                print(f"  FAIL [{s['name']}] {c['claim']}: measured {c['measured']}")
+    print(f"wall time {wall:.1f} s; report in {out_root.resolve()}/index.html")
+    return 0 if (ok or not strict) else 1
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)
+
+
+def _md_cell(x):
+    return str(x).replace("|", "\\|")
+
+
+def _write_summary(path, head, sections, shot, verdict):
+    L = ["# Verification report", "",
+         f"vesicle-relax {head['version']}, git {head['git']}; {head['platform']}, "
+         f"{head['cpus']} CPUs ({head['cpu']}); python {head['python']}; {head['date']}; "
+         f"level {head['level']}, {head['runner']}; wall {head['wall_seconds']:.1f} s.", "",
+         f"**{verdict}**: {sum(c['pass'] for s in sections for c in s['claims'])} of "
+         f"{sum(len(s['claims']) for s in sections)} claims pass.", "",
+         "| section | status | cases | wall (s) | claims passed |", "|---|---|---|---|---|"]
+    for s in sections:
+        L.append(f"| {s['title']} | {s['status']} | {s['cases']} | {s['seconds']:.1f} | "
+                 f"{sum(c['pass'] for c in s['claims'])}/{len(s['claims'])} |")
+    L += ["", f"Headless-browser check: {shot['message']}", ""]
+    for s in sections:
+        L += [f"## {s['title']}", "", f"Wall time {s['seconds']:.1f} s, {s['cases']} cases.", ""]
+        if s["status"] != "ok":
+            L += [f"**{s['status'].upper()}**: {s['message']}", ""]
+            continue
+        if s["claims"]:
+            L += ["| claim | measured | tolerance | verdict |", "|---|---|---|---|"]
+            for c in s["claims"]:
+                tol = "" if c.get("tolerance") is None else f"{c['tolerance']:g}"
+                L.append(f"| {_md_cell(c['claim'])} | {_md_cell(c['measured'])} | {tol} | "
+                         f"{'PASS' if c['pass'] else 'FAIL'} |")
+            L.append("")
+        for t in s["tables"]:
+            L += [f"{t['caption']}:", "", "| " + " | ".join(map(_md_cell, t["columns"])) + " |",
+                  "|" + "---|" * len(t["columns"])]
+            L += ["| " + " | ".join(map(_md_cell, r)) + " |" for r in t["rows"]]
+            L.append("")
+        for f in s["figures"]:
+            L.append(f"- figure `{f['file']}` (data `{f.get('data', '')}`): {f.get('caption', '')}")
+        if s["figures"]:
+            L.append("")
+        if s["markdown"]:
+            L += [s["markdown"], ""]
+    with open(path, "w") as fh:
+        fh.write("\n".join(L) + "\n")
+
+
 # ------------------------------------------------------------------------------ command line
 def add_arguments(parser) -> None:
     """The options of ``vesicle verify`` (the CLI delegates them to this module)."""
     g = parser.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true", help="a short run")
+    g.add_argument("--quick", action="store_true", help="a short run (< 2 min on 2 cores)")
     g.add_argument("--full", action="store_true", help="the long studies too")
     parser.add_argument("--out", default="verification-report", help="output directory")
     parser.add_argument("--strict", action="store_true", help="exit 1 if any claim fails")
+    r = parser.add_mutually_exclusive_group()
+    r.add_argument("--serial", action="store_true", help="run every case in this process")
+    r.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler (e.g. tcp://127.0.0.1:8786)")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
 def main_from_args(args) -> int:
     """``vesicle verify`` with the options of :func:`add_arguments`."""
-    return main(quick=args.quick, full=args.full, out=args.out, strict=args.strict)
+    return main(quick=args.quick, full=args.full, out=args.out, strict=args.strict,
+                serial=getattr(args, "serial", False), scheduler=getattr(args, "scheduler", None),
+                quiet=getattr(args, "quiet", False))
