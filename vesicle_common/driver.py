@@ -195,7 +195,7 @@ def identity_errors(e, q):
 # ------------------------------------------------------------------------------ options
 _OPTIONS: contextvars.ContextVar = contextvars.ContextVar("vesicle_driver_options",
                                                           default=None)
-OPTION_NAMES = ("resume", "checkpoint_steps", "checkpoint_seconds", "surfaces")
+OPTION_NAMES = ("resume", "checkpoint_steps", "checkpoint_seconds", "surfaces", "plots")
 
 
 @contextlib.contextmanager
@@ -203,7 +203,7 @@ def options(**kw):
     """Run options for every :func:`run` called inside the ``with`` block (the CLI's
     ``--resume`` and checkpoint flags reach the solvers' ``run(scene, out, quiet)`` this way):
     ``resume`` (bool), ``checkpoint_steps`` (int), ``checkpoint_seconds`` (float), ``surfaces``
-    (bool: write the VTU series, default True)."""
+    (bool: write the VTU series, default True), ``plots`` (bool: the PNGs, default True)."""
     bad = set(kw) - set(OPTION_NAMES)
     if bad:
         raise TypeError(f"unknown driver options {sorted(bad)}")
@@ -280,6 +280,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
     ck_steps = int(opts.get("checkpoint_steps", CHECKPOINT_STEPS))
     ck_seconds = float(opts.get("checkpoint_seconds", CHECKPOINT_SECONDS))
     want_surfaces = bool(opts.get("surfaces", True))
+    want_plots = bool(opts.get("plots", True))
     outdir = None if out is False else (Path(out) if out is not None else Path("runs") / sc.name)
     ck_path = None if outdir is None else outdir / CHECKPOINT
     wall0 = time.perf_counter()
@@ -456,7 +457,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
         _analyse(summary, model, sc, tr, proj, solver, wall0, resumed)
         summary["status"] = "interrupted"
         _finish(summary, outdir, sc, _arrays(model, tr, proj, tau), model, tr["Y"],
-                want_surfaces)
+                want_surfaces, want_plots)
         raise
     if status.startswith("failed: max_"):
         save_checkpoint()  # a limit: the current state, resumable with a larger limit
@@ -470,7 +471,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
     summary["status"], summary["message"] = status, message
     _analyse(summary, model, sc, tr, proj, solver, wall0, resumed)
     return _finish(summary, outdir, sc, _arrays(model, tr, proj, tau), model, tr["Y"],
-                   want_surfaces)
+                   want_surfaces, want_plots)
 
 
 def _observe(model, y):
@@ -538,7 +539,8 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
         "volume_error": float(np.abs(VE).max()) if vol else None,
         "volume_change": None if vol else float(VE[-1]),
         "max_drift_area": float(np.abs(drift[:, 0]).max()) if drift.size else 0.0,
-        "max_drift_volume": (float(np.nanmax(np.abs(drift[:, 1]))) if drift.size and vol
+        "max_drift_volume": (float(np.nanmax(np.abs(drift[:, 1])))
+                             if vol and drift.size and not np.all(np.isnan(drift[:, 1]))
                              else None),
         "stationarity_residual": res1, "stationarity_residual_ratio": ratio,
         "final_reduced_volume": model.observe(yf).get("reduced_volume"),
@@ -584,7 +586,7 @@ def write_surfaces(d: Path, model, times_s, states) -> dict:
                 model, "fields") else "curves.mean_curvature (H only)"}
 
 
-def _finish(summary, outdir, sc, arrays, model, states, want_surfaces=True):
+def _finish(summary, outdir, sc, arrays, model, states, want_surfaces=True, want_plots=True):
     if outdir is None:
         return summary
     d = Path(outdir)
@@ -593,7 +595,8 @@ def _finish(summary, outdir, sc, arrays, model, states, want_surfaces=True):
     if arrays is not None:
         checkpoint.atomic_write(d / "trajectory.npz",
                                 lambda tmp: np.savez_compressed(tmp, **arrays))
-        summary["plots"] = plot(d, summary, arrays)
+        if want_plots:
+            summary["plots"] = plot(d, summary, arrays)
         if want_surfaces and states:
             try:
                 summary["surface"] = write_surfaces(d, model, arrays["times_s"], states)

@@ -1,0 +1,214 @@
+"""The relaxation driver on a toy model (an ellipse whose semi-axes follow a given velocity):
+failures mid-run keep the last good state; interrupt + resume is bit for bit; the fallback
+surface fields; the progress line; bad resumes."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from vesicle_common import checkpoint, driver
+from vesicle_common import scenes as Sc
+
+SCENE = """
+name = "toy"
+[physics]
+dissipation = ["l2"]
+[integrator]
+method = "{method}"
+rtol = 1e-8
+atol = 1e-11
+until = 0.02
+[output]
+every = 0.003
+"""  # tau = mu_hat R0^4 / kappa = 1e-2 s: outputs every 0.3 tau up to 2 tau
+
+
+class Toy:
+    """y = (A, B): meridian r = A sin(theta), z = -B cos(theta). ``mode``: "decay" (A, B relax
+    to 1 exponentially, A' = 1 - A, B' = 1 - B), "shrink" (A' = -1: r < 0 after t = A0), "nan"
+    / "raise" (as shrink, but the velocity is NaN / raises once A < 0.5). ``interrupt_at``: raise
+    KeyboardInterrupt at that velocity call."""
+
+    solver = "toy"
+    resolution = {"elements": 0}
+    info = {}
+
+    def __init__(self, mode="decay", y0=(1.6, 0.7), interrupt_at=None):
+        self.mode, self.y0, self.calls, self.interrupt_at = mode, np.array(y0, float), 0, \
+            interrupt_at
+
+    def velocity(self, y):
+        self.calls += 1
+        if self.interrupt_at is not None and self.calls == self.interrupt_at:
+            raise KeyboardInterrupt
+        A, B = y
+        if self.mode == "decay":
+            v = np.array([1 - A, 1 - B])
+        else:
+            v = np.array([-1.0, 0.0])
+            if A < 0.5 and self.mode == "nan":
+                v[0] = np.nan
+            if A < 0.5 and self.mode == "raise":
+                raise np.linalg.LinAlgError("singular matrix")
+        return v, 0.5 * v @ v
+
+    def project(self, y):
+        return y, (0.0, np.nan)
+
+    def observe(self, y):
+        v = self.velocity(y)[0] if self.mode == "decay" else np.array([-1.0, 0.0])
+        self.calls -= self.mode == "decay"  # observation is not a step's evaluation
+        return {"e": 1.0 + 0.5 * ((y[0] - 1) ** 2 + (y[1] - 1) ** 2), "W": 0.5 * v @ v,
+                "area_error": 0.0, "volume_error": 0.0, "reduced_volume": 1.0}
+
+    def stationarity_residual(self, y):
+        return float(np.hypot(y[0] - 1, y[1] - 1))
+
+    def classify(self, y):
+        return "prolate" if y[1] > y[0] else "oblate"
+
+    def meridian(self, y, m):
+        th = np.linspace(0, np.pi, m)
+        return y[0] * np.sin(th), -y[1] * np.cos(th)
+
+    def arrays(self):
+        return {}
+
+
+@pytest.fixture(autouse=True)
+def no_pictures():
+    """Pictures only where a test asks for them (matplotlib costs ~1 s per run)."""
+    with driver.options(plots=False, surfaces=False):
+        yield
+
+
+def scene(method="rk45"):
+    return Sc.loads(SCENE.format(method=method))
+
+
+def loads_every_file(d):
+    """Every file in the run folder (recursively) opens with its reader; no temporaries."""
+    import meshio
+
+    names = []
+    for root, _, files in os.walk(d):
+        for f in files:
+            p = os.path.join(root, f)
+            names.append(f)
+            assert not f.startswith(".tmp-"), p
+            if f.endswith(".npz"):
+                with np.load(p, allow_pickle=False) as z:
+                    [z[k] for k in z.files]
+            elif f.endswith(".json"):
+                json.loads(open(p).read())
+            elif f.endswith(".vtu"):
+                meshio.read(p)
+            elif f.endswith(".png"):
+                import matplotlib.image as mpimg
+
+                mpimg.imread(p)
+            elif f.endswith(".pvd"):
+                import xml.etree.ElementTree as ET
+
+                ET.parse(p)
+    return names
+
+
+def test_crossing_the_axis_stops_with_the_last_good_output(tmp_path):
+    with driver.options(plots=True, surfaces=True):
+        s = driver.run(Toy("shrink", y0=(1.0, 1.0)), scene(), tmp_path, quiet=True)
+    assert s["status"] == "failed: curve crosses the axis"
+    assert "last good output t = 9.000000e-03 s" in s["message"]  # A = 0.1 at 0.9 tau
+    d = np.load(tmp_path / "trajectory.npz")
+    assert np.allclose(d["times_s"], [0, 0.003, 0.006, 0.009])
+    assert np.all(d["r"][:, 1:-1] > 0)
+    ck = checkpoint.read(tmp_path / "checkpoint.npz")
+    assert ck["status"] is None and ck["integrator"]["t"] == pytest.approx(0.9)
+    assert len(ck["trajectory"]["T"]) == 4 and ck["integrator"]["status"] == "running"
+    assert "summary.json" in loads_every_file(tmp_path)
+
+
+@pytest.mark.parametrize("mode,status", [("nan", "failed: step-size collapse"),
+                                         ("raise", "failed: model error")])
+def test_failure_inside_a_step_keeps_the_last_accepted_step(mode, status, tmp_path):
+    s = driver.run(Toy(mode, y0=(1.0, 1.0)), scene(), tmp_path, quiet=True)
+    assert s["status"] == status, s["message"]
+    ck = checkpoint.read(tmp_path / "checkpoint.npz")
+    A = ck["integrator"]["y"][0]
+    assert np.isfinite(A) and A >= 0.5  # the last accepted state (A = 0.5 is where it breaks)
+    assert ck["integrator"]["t"] == ck["trajectory"]["step_t"][-1]
+    if mode == "nan":
+        assert A < 0.5 + 1e-6  # the steps shrank onto the singular point
+    if mode == "raise":
+        assert "LinAlgError" in s["message"] and "singular" in s["message"]
+    loads_every_file(tmp_path)
+
+
+@pytest.mark.parametrize("method", ["rk45", "bdf2", "radau"])
+def test_interrupt_then_resume_is_bit_for_bit(method, tmp_path):
+    ref = driver.run(Toy(), scene(method), tmp_path / "ref", quiet=True)
+    assert ref["status"] == "finished"
+    toy = Toy(interrupt_at=ref["nfev"] // 2)
+    with driver.options(checkpoint_steps=5):
+        with pytest.raises(KeyboardInterrupt):
+            driver.run(toy, scene(method), tmp_path / "cut", quiet=True)
+    part = json.loads((tmp_path / "cut" / "summary.json").read_text())
+    assert part["status"] == "interrupted" and 0 < part["steps"] < ref["steps"]
+    loads_every_file(tmp_path / "cut")
+    with driver.options(resume=True):
+        res = driver.run(Toy(), scene(method), tmp_path / "cut", quiet=True)
+    assert res["resumed"] == 1 and res["status"] == "finished"
+    for k in ("steps", "rejected", "nfev", "njev", "final_energy", "outputs"):
+        assert res[k] == ref[k], k
+    a, b = np.load(tmp_path / "ref" / "trajectory.npz"), np.load(tmp_path / "cut" /
+                                                                  "trajectory.npz")
+    for k in a.files:
+        assert np.array_equal(a[k], b[k], equal_nan=True), k
+    # resuming a finished run rewrites its outputs and changes nothing
+    again = driver.run(Toy(), scene(method), tmp_path / "cut", quiet=True, resume=True)
+    assert again["steps"] == ref["steps"] and again["final_energy"] == ref["final_energy"]
+
+
+def test_fallback_surfaces_carry_H_from_the_meridian(tmp_path):
+    pv = pytest.importorskip("pyvista")
+    with driver.options(surfaces=True):
+        s = driver.run(Toy(), scene(), tmp_path, quiet=True)
+    assert s["surface"]["fields"] == ["H"] and "mean_curvature" in s["surface"]["fields_from"]
+    reader = pv.PVDReader(s["surface"]["pvd"])
+    assert len(reader.time_values) == s["outputs"]
+    reader.set_active_time_value(reader.time_values[-1])
+    H = reader.read()[0].point_data["H"]
+    A, B = np.load(tmp_path / "trajectory.npz")["state"][-1]
+    th = np.linspace(0, np.pi, driver.SURFACE_POINTS)
+    a = np.sqrt(A**2 * np.cos(th) ** 2 + B**2 * np.sin(th) ** 2)
+    exact = A * B / a**3 + B / (A * a)  # ellipse: k1 + k2
+    assert abs(H.min() - exact.min()) < 1e-3 * exact.max()
+    assert abs(H.max() - exact.max()) < 1e-3 * exact.max()
+
+
+def test_bad_starts_and_resumes(tmp_path):
+    with pytest.raises(ValueError, match="initial shape is unusable.*axis"):
+        driver.run(Toy(y0=(-1.0, 1.0)), scene(), tmp_path, quiet=True)
+    with pytest.raises(ValueError, match="no checkpoint"):
+        driver.run(Toy(), scene(), tmp_path / "none", quiet=True, resume=True)
+    driver.run(Toy(), scene(), tmp_path / "a", quiet=True)
+    with pytest.raises(ValueError, match="another scene"):
+        driver.run(Toy(), scene("bdf2"), tmp_path / "a", quiet=True, resume=True)
+    with pytest.raises(ValueError, match="initial state differs"):
+        driver.run(Toy(y0=(1.5, 0.7)), scene(), tmp_path / "a", quiet=True, resume=True)
+    with pytest.raises(TypeError):
+        with driver.options(resum=True):
+            pass
+
+
+def test_progress_line(tmp_path, capsys, monkeypatch):
+    driver.run(Toy(), scene(), False, quiet=True)
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(driver, "PROGRESS_LOG_SECONDS", 0.0)
+    driver.run(Toy(), scene(), False, quiet=False)
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) > 5 and all(ln.startswith("[toy] ") for ln in lines)
+    assert "\r" not in "".join(lines)  # stderr is not a terminal here: plain lines
+    assert "t = " in lines[0] and " e = " in lines[0] and "h = " in lines[0] and "steps" in lines[0]
+    assert lines[-1].startswith("[toy] finished")
