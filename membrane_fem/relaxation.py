@@ -43,6 +43,8 @@ from membrane_fem.statics import classify, shape_metrics
 
 S0 = 4.0 * np.pi
 EIGHT_PI = 8.0 * np.pi
+#: a shape whose reduced volume is 1 to this is reported as "sphere" (as the spline model does)
+SPHERE_TOL = 1e-6
 
 
 def reduced_viscosities(sc: Scene) -> dict:
@@ -209,7 +211,12 @@ class FemModel:
         return stationarity_residual(self.curve, self.x(y), self.c0, self.volume)
 
     def classify(self, y) -> str:
-        return classify(shape_metrics(self.curve, self.x(y)))
+        """"sphere" if the reduced volume is 1 to SPHERE_TOL, else the statics' branch name."""
+        x = self.x(y)
+        S, V = fn.area(self.curve, x), fn.volume(self.curve, x)
+        if abs(V / (4.0 * np.pi / 3.0 * (S / S0) ** 1.5) - 1.0) < SPHERE_TOL:
+            return "sphere"
+        return classify(shape_metrics(self.curve, x))
 
     def meridian(self, y, m: int):
         return self.curve.sample(self.x(y), np.linspace(0.0, 1.0, m))

@@ -1,0 +1,86 @@
+"""FEM relaxations through the shared driver: a small mode decays at the linearised rate, the
+energy identity and the constraints hold, and the CLI entry point runs."""
+import numpy as np
+import pytest
+
+from membrane_fem.dynamics import modes
+from membrane_fem.relaxation import FemModel, run
+from vesicle_common.scenes import loads
+
+MODE_SCENE = """
+name = "fem-mode-{diss}"
+[initial]
+shape = "mode"
+l = 2
+amplitude = 0.01
+[material]
+kappa = 1e-19
+membrane_viscosity = 5e-9
+l2_friction = 1e3
+radius = 1e-6
+[physics]
+dissipation = ["{diss}"]
+constrain_volume = false
+[discretization]
+elements = 12
+[integrator]
+method = "radau"
+rtol = 1e-8
+atol = 1e-11
+until = {until}
+[output]
+every = {every}
+"""
+
+
+def _mode_run(diss, until, every):
+    sc = loads(MODE_SCENE.format(diss=diss, until=until, every=every))
+    s = run(sc, out=False, quiet=True)
+    gamma = modes((diss,), 0.0, lmax=2, elements=12)["rates"]["2"]
+    return s, abs(s["relaxation_fit"]["tau_reduced"] * 2.0 * gamma - 1.0)
+
+
+def test_small_l2_mode_decays_at_the_linearised_rate():
+    """e - e_inf ~ exp(-2 gamma_2 t), gamma_2 from membrane_fem.dynamics.modes on the same mesh
+    (sphere + 0.01 P_2, volume free, 12 elements). Measured: tau_E agrees to 7.9e-4 (4.8e-4 at
+    amplitude 0.002: the nonlinearity of the fit window), energy identity 7e-6, area after
+    projection 3e-16."""
+    s, err = _mode_run("l2", 2e-3, 5e-5)
+    assert s["status"] == "finished"
+    assert err < 1e-3
+    assert s["energy_identity_error"] < 1e-5
+    assert s["area_error"] < 1e-14
+    assert s["final_branch"] == "sphere"
+
+
+@pytest.mark.xfail(strict=True, reason="recorded defect: under membrane viscosity with the "
+                   "material mesh the FEM flow has a slow parasitic relaxation (energy content "
+                   "independent of the mode amplitude: tau_E off by 1.2e-2 at amplitude 0.01, "
+                   "8.8e-2 at 0.002, 12 elements), presumably the weakly divergence-free "
+                   "tangential modes driven by the discrete energy's non-invariance")
+def test_small_membrane_mode_decays_at_the_linearised_rate():
+    s, err = _mode_run("membrane", 3e-2, 1e-3)
+    assert s["status"] == "finished" and s["area_error"] < 1e-14
+    assert err < 1e-3
+
+
+def test_model_interface_and_projection():
+    sc = loads(MODE_SCENE.format(diss="membrane", until=1e-3, every=1e-4))
+    m = FemModel(sc)
+    assert m.y0.shape == (m.curve.free.size,) and m.resolution["degree"] == 3
+    o = m.observe(m.y0)
+    assert abs(o["area_error"]) < 1e-14 and o["W"] > 0
+    y = 1.001 * m.y0
+    yp, drift = m.project(y)
+    assert drift[0] > 1e-3 and abs(m.observe(yp)["area_error"]) < 1e-14
+    r, z = m.meridian(m.y0, 11)
+    assert r[0] == 0.0 and r[-1] == 0.0 and abs(z[0] + z[-1]) < 1e-14
+    ydot, W = m.velocity(m.y0)
+    assert ydot.shape == m.y0.shape and W == pytest.approx(o["W"], rel=1e-12)
+
+
+def test_refuses_the_ale_mesh_option():
+    text = MODE_SCENE.format(diss="l2", until=1e-3, every=1e-4).replace(
+        "elements = 12", "elements = 12\nmesh = \"normal\"")
+    with pytest.raises(ValueError, match="mesh"):
+        FemModel(loads(text))

@@ -1,0 +1,50 @@
+"""The cross-code study (verification/studies/crosscode.py): rate agreement of the two solvers,
+the curve distance, and (slow) one shipped scene run by both."""
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_PATH = Path(__file__).resolve().parents[2] / "verification" / "studies" / "crosscode.py"
+
+
+def _study():
+    spec = importlib.util.spec_from_file_location("crosscode_study", _PATH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+cc = _study()
+
+
+def test_curve_distance_of_concentric_semicircles():
+    t = np.linspace(0.0, np.pi, 3001)
+    a = np.array([np.sin(t), -np.cos(t)]).T
+    b = (1.0 + 1e-5) * np.array([np.sin(t[::3]), -np.cos(t[::3])]).T
+    assert cc.curve_distance(a, b) == pytest.approx(1e-5, rel=1e-3)
+
+
+@pytest.mark.parametrize("dissipation", [["l2"], pytest.param(["membrane"], marks=pytest.mark.slow)])
+def test_fem_and_spline_rates_agree(dissipation):
+    """Measured max relative difference l = 2..8 at sigma = 0: l2 7e-7, membrane 6e-7 (the FEM's
+    own discretisation error; the spline's is ~1e-10)."""
+    r = cc.run_case({"kind": "rates", "dissipation": dissipation, "tension": 0.0})
+    assert r["difference"] < 1e-6
+
+
+def test_cases_and_summary(tmp_path):
+    assert any(c["kind"] == "scene" for c in cc.cases("quick"))
+    r = cc.run_case({"kind": "rates", "dissipation": ["stokes"], "tension": 0.0})
+    assert r["fem"] is None
+    out = cc.summarise([r], tmp_path)
+    assert (tmp_path / "crosscode_distance.png").exists() and out["tables"]
+
+
+@pytest.mark.slow
+def test_oblate_l2_both_solvers():
+    """Measured (24 elements both; spline degree 5): tau_E differs by 1.1e-4, e by 1.9e-8."""
+    r = cc.run_case({"kind": "scene", "scene": "oblate-l2", "fem_elements": None})
+    assert r["spline"]["status"] == r["fem"]["status"] == "finished"
+    assert r["tau_difference"] < 2e-4 and r["energy_difference"] < 3e-8

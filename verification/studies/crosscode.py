@@ -1,0 +1,287 @@
+"""Cross-code check: the spline and the FEM solvers run the same relaxations and the same modes.
+
+Scene cases: each shipped scene (``vesicle_common/scene_files``) is relaxed by
+``spline_ref.relaxation.run`` and ``membrane_fem.relaxation.run`` (the scene's own resolution for
+the spline; for the FEM the scene's number of elements, or ``fem_elements``), each writing its
+trajectory to a temporary directory. Compared:
+
+* relaxation time: |tau_fem / tau_spline - 1| (both the driver's energy decay time tau_E);
+* final energy: |e_fem - e_spline| (reduced e = E / 8 pi kappa);
+* shape distance: at every output time present in both runs, the symmetric Hausdorff distance
+  between the two meridians in R0 units (the max over either curve of the distance to the other;
+  for curves this close it is the largest normal distance). Each curve is rebuilt exactly from
+  the stored state (FEM: Hermite DOFs on the stored nodes; spline: scipy BSpline on the stored
+  knots) at 20001 parameter values, nearest points by a k-d tree refined to the adjacent chords
+  (chord error < 1e-8 R0). Also reported with the area-weighted centroids aligned along z. The
+  two statics may return an up-down asymmetric initial shape (pear) as mirror images: the FEM
+  curve is then mirrored (z -> -z; the flow is symmetric under it) and "mirrored" says so.
+
+Targets (issue 7): tau to 1e-4 relative, e to 1e-8, distance below 1e-4 R0. Rate cases: the
+linearised sphere rates l = 2..8 of both solvers at their default resolutions, max relative
+difference (target 1e-6). "stokes" is not built in the FEM solver (no membrane_fem.stokes): its
+rows show the spline alone.
+"""
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+NAME = "crosscode"
+TITLE = "Cross-code: spline and FEM solvers on the same relaxations and modes"
+
+TARGETS = {"tau": 1e-4, "energy": 1e-8, "distance": 1e-4, "rates": 1e-6}
+QUICK_SCENES = ("oblate-l2", "pear-l2")
+RATE_CASES = (("l2",), ("membrane",), ("l2", "membrane"), ("stokes",), ("membrane", "stokes"))
+TENSIONS = (0.0, 2.0)
+SAMPLES = 20001
+
+
+def _shipped():
+    from vesicle_common.scenes import shipped
+
+    return shipped()
+
+
+def cases(level: str) -> list[dict]:
+    out = []
+    tensions = TENSIONS[:1] if level == "quick" else TENSIONS
+    for d in RATE_CASES:
+        for s in tensions:
+            out.append({"kind": "rates", "dissipation": list(d), "tension": s})
+    scenes = QUICK_SCENES if level == "quick" else tuple(_shipped())
+    for name in scenes:
+        out.append({"kind": "scene", "scene": name, "fem_elements": None})
+    if level == "full":
+        for name in _shipped():
+            out.append({"kind": "scene", "scene": name, "fem_elements": 48})
+    return out
+
+
+# ------------------------------------------------------------------------------ curves
+def fem_curve(nodes, y, u):
+    """(r, z) of a FEM state y (free DOFs) on the mesh ``nodes`` at parameters u."""
+    from membrane_fem.geometry import HermiteCurve
+
+    curve = HermiteCurve(np.asarray(nodes))
+    return curve.sample(curve.full(np.asarray(y)), u)
+
+
+def spline_curve(knots, degree, P, u):
+    """(r, z) of spline control points P (2n,) on ``knots`` at parameters u."""
+    from scipy.interpolate import BSpline
+
+    P = np.asarray(P)
+    n = P.size // 2
+    return (BSpline(knots, P[:n], int(degree))(u), BSpline(knots, P[n:], int(degree))(u))
+
+
+def _to_polyline(points, other):
+    """Distance of each point (k, 2) to the polyline ``other`` (m, 2)."""
+    from scipy.spatial import cKDTree
+
+    _, i = cKDTree(other).query(points)
+    best = np.full(points.shape[0], np.inf)
+    for j0 in (i - 1, i):
+        j0 = np.clip(j0, 0, other.shape[0] - 2)
+        a, b = other[j0], other[j0 + 1]
+        ab = b - a
+        t = np.clip(np.sum((points - a) * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1),
+                                                                     1e-300), 0.0, 1.0)
+        d = np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+        best = np.minimum(best, d)
+    return best
+
+
+def _centroid_z(c):
+    r, z = c[:, 0], c[:, 1]
+    ds = np.hypot(np.diff(r), np.diff(z))
+    rm, zm = 0.5 * (r[1:] + r[:-1]), 0.5 * (z[1:] + z[:-1])
+    return float(np.sum(zm * rm * ds) / np.sum(rm * ds))
+
+
+def curve_distance(a, b) -> float:
+    """Symmetric Hausdorff distance of two densely sampled curves (k, 2), (m, 2)."""
+    return float(max(_to_polyline(a, b).max(), _to_polyline(b, a).max()))
+
+
+# ------------------------------------------------------------------------------ cases
+def _rates_case(case):
+    from membrane_fem.dynamics import modes as fem_modes
+    from spline_ref.dynamics import modes as spline_modes
+
+    d, s = tuple(case["dissipation"]), case["tension"]
+    t0 = time.perf_counter()
+    sp = spline_modes(d, s, 8)
+    t1 = time.perf_counter()
+    out = {**case, "spline": {"rates": sp["rates"], "elements": sp["elements"],
+                              "degree": sp["degree"],
+                              "error_vs_reference": max(sp["relative_error"].values())}}
+    seconds = {"spline": t1 - t0}
+    if "stokes" in d:
+        out["fem"] = None
+        out["difference"] = None
+        out["note"] = "stokes not built in membrane_fem"
+    else:
+        fm = fem_modes(d, s, 8)
+        seconds["fem"] = time.perf_counter() - t1
+        out["fem"] = {"rates": fm["rates"], "elements": fm["elements"],
+                      "error_vs_reference": max(fm["relative_error"].values())}
+        out["difference"] = max(abs(fm["rates"][l] / sp["rates"][l] - 1.0) for l in fm["rates"])
+    out["seconds"] = seconds
+    return out
+
+
+def _summary_keys(s):
+    keys = ("status", "relaxation_time", "final_energy", "energy_identity_error", "area_error",
+            "volume_error", "steps", "rejected", "elements", "degree", "final_branch",
+            "t_end_s", "message")
+    return {k: s.get(k) for k in keys}
+
+
+def _scene_case(case):
+    from membrane_fem.relaxation import run as fem_run
+    from spline_ref.relaxation import run as spline_run
+
+    name = case["scene"]
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        ss = spline_run(name, out=Path(tmp) / "spline", quiet=True)
+        t1 = time.perf_counter()
+        fs = fem_run(name, out=Path(tmp) / "fem", quiet=True, elements=case["fem_elements"])
+        t2 = time.perf_counter()
+        out = {**case, "spline": _summary_keys(ss), "fem": _summary_keys(fs),
+               "seconds": {"spline": t1 - t0, "fem": t2 - t1}}
+        ps, pf = Path(tmp) / "spline" / "trajectory.npz", Path(tmp) / "fem" / "trajectory.npz"
+        if not (ps.exists() and pf.exists()):
+            out["note"] = "a run wrote no trajectory"
+            return out
+        a, b = np.load(ps), np.load(pf)
+        ts, tf = a["times_s"], b["times_s"]
+        u = np.linspace(0.0, 1.0, SAMPLES)
+        times, dist, dist_aligned = [], [], []
+        # the two statics may return mirror images of an up-down asymmetric shape (z -> -z):
+        # the FEM curve is mirrored if that matches the initial spline curve better
+        c0s = np.array(spline_curve(a["knots"], a["degree"], a["state"][0], u)).T
+        c0f = np.array(fem_curve(b["nodes"], b["state"][0], u)).T
+        flip = np.array([1.0, -1.0])
+        mirror = curve_distance(c0s, c0f * flip) < curve_distance(c0s, c0f)
+        out["mirrored"] = bool(mirror)
+        for i, t in enumerate(ts):
+            j = np.flatnonzero(np.isclose(tf, t, rtol=1e-9, atol=0.0))
+            if not j.size:
+                continue
+            cs = np.array(spline_curve(a["knots"], a["degree"], a["state"][i], u)).T
+            cf = np.array(fem_curve(b["nodes"], b["state"][j[0]], u)).T
+            if mirror:
+                cf = cf * flip
+            times.append(float(t))
+            dist.append(curve_distance(cs, cf))
+            shift = _centroid_z(cs) - _centroid_z(cf)
+            dist_aligned.append(curve_distance(cs, cf + np.array([0.0, shift])))
+    out["times_s"] = times
+    out["distance"] = dist
+    out["distance_aligned"] = dist_aligned
+    out["max_distance"] = max(dist) if dist else None
+    out["max_distance_aligned"] = max(dist_aligned) if dist_aligned else None
+    ts_, tf_ = ss.get("relaxation_time"), fs.get("relaxation_time")
+    out["tau_difference"] = abs(tf_ / ts_ - 1.0) if ts_ and tf_ else None
+    out["energy_difference"] = abs(fs["final_energy"] - ss["final_energy"]) \
+        if fs.get("final_energy") is not None and ss.get("final_energy") is not None else None
+    return out
+
+
+def run_case(case: dict) -> dict:
+    return _rates_case(case) if case["kind"] == "rates" else _scene_case(case)
+
+
+# ------------------------------------------------------------------------------ summary
+def _fmt(x, f="{:.3e}"):
+    return "-" if x is None else f.format(x)
+
+
+def summarise(results: list[dict], out: Path) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    rates = [r for r in results if r["kind"] == "rates"]
+    scenes = [r for r in results if r["kind"] == "scene"]
+    tables, claims, figures = [], [], []
+    rows = []
+    for r in rates:
+        rows.append(["+".join(r["dissipation"]), r["tension"],
+                     f"{r['spline']['elements']}/p{r['spline']['degree']}",
+                     _fmt(r["spline"]["error_vs_reference"]),
+                     "-" if r["fem"] is None else r["fem"]["elements"],
+                     "-" if r["fem"] is None else _fmt(r["fem"]["error_vs_reference"]),
+                     _fmt(r["difference"]) if r["difference"] is not None else "not built"])
+        if r["difference"] is not None:
+            claims.append({"claim": f"FEM and spline rates l = 2..8 agree ({'+'.join(r['dissipation'])}, "
+                                    f"sigma = {r['tension']:g})",
+                           "measured": r["difference"], "tolerance": TARGETS["rates"],
+                           "pass": bool(r["difference"] < TARGETS["rates"])})
+    tables.append({"caption": "Linearised sphere rates l = 2..8: max relative error against the "
+                              "quasi-spherical theory and max relative FEM-spline difference",
+                   "columns": ["dissipation", "sigma", "spline el/deg", "spline vs theory",
+                               "fem elements", "fem vs theory", "fem vs spline"],
+                   "rows": rows})
+    rows = []
+    for r in scenes:
+        s, f = r["spline"], r["fem"]
+        rows.append([r["scene"], f"{s['elements']}/p{s['degree']}", f["elements"],
+                     s["status"], f["status"], _fmt(s["relaxation_time"]),
+                     _fmt(f["relaxation_time"]), _fmt(r.get("tau_difference")),
+                     _fmt(s["final_energy"], "{:.10f}"), _fmt(f["final_energy"], "{:.10f}"),
+                     _fmt(r.get("energy_difference")), _fmt(r.get("max_distance")),
+                     _fmt(r.get("max_distance_aligned")),
+                     _fmt(r["seconds"]["spline"], "{:.1f}"), _fmt(r["seconds"]["fem"], "{:.1f}")])
+        for key, target, label in (("tau_difference", "tau", "relaxation time (relative)"),
+                                   ("energy_difference", "energy", "final energy e"),
+                                   ("max_distance", "distance", "shape distance / R0")):
+            val = r.get(key)
+            claims.append({"claim": f"{r['scene']} (fem {f['elements']} el): {label} agrees",
+                           "measured": val if val is not None else "not available "
+                           f"(spline {s['status']}, fem {f['status']})",
+                           "tolerance": TARGETS[target],
+                           "pass": bool(val is not None and val < TARGETS[target])})
+    tables.append({"caption": "Shipped scenes, both solvers: resolutions, status, energy "
+                              "relaxation time tau_E [s], final e, differences, largest shape "
+                              "distance at matched output times [R0] (raw and with centroids "
+                              "aligned), wall times [s]",
+                   "columns": ["scene", "spline el/deg", "fem el", "spline status", "fem status",
+                               "spline tau_E", "fem tau_E", "|dtau|/tau", "spline e", "fem e",
+                               "|de|", "distance", "distance (aligned)", "spline s", "fem s"],
+                   "rows": rows})
+    data = {r["scene"] + f"@{r['fem']['elements']}": {"times_s": r.get("times_s", []),
+                                                       "distance": r.get("distance", [])}
+            for r in scenes}
+    (out / "crosscode_distance.json").write_text(json.dumps(data, indent=1))
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for key, d in data.items():
+        t, dd = np.array(d["times_s"]), np.array(d["distance"])
+        if t.size:
+            ok = dd > 0
+            ax.semilogy(t[ok], dd[ok], ".-", ms=3, label=f"{key} (max {dd.max():.1e})")
+    ax.axhline(TARGETS["distance"], color="r", ls="--", label="target 1e-4 R0")
+    ax.set(xlabel="t [s]", ylabel="shape distance spline-FEM [R0]",
+           title="Largest distance between the two meridians at matched output times")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(out / "crosscode_distance.png", dpi=100)
+    plt.close(fig)
+    figures.append({"file": "crosscode_distance.png", "data": "crosscode_distance.json",
+                    "caption": "Symmetric Hausdorff distance between the spline and FEM meridians "
+                               "at matched output times (R0 units)"})
+    md = ("FEM: cubic Hermite elements (the scene's degree is the spline's and is ignored), P1 "
+          "tension for local inextensibility; the bulk fluid (stokes) is not built in "
+          "membrane_fem, so the stokes rows and any stokes scene compare nothing. Differences in "
+          "tau_E and e are dominated by each solver's discretisation error at the scenes' "
+          "resolution and by the energy_tol stopping rule (e is still ~1e-8 above its limit "
+          "when a run stops).")
+    return {"figures": figures, "tables": tables, "claims": claims, "markdown": md}
