@@ -138,6 +138,10 @@ def summarise(results, out) -> dict:
             ok = np.isfinite(e) & (e > 0)
             ticks |= set(x[ok].astype(int))
             o = fits[(d, label)]["order"]
+            if not ok.any():
+                ax.plot([], [], "o-", ms=4, color=colours[label],
+                        label=f"{label}: no result (see table)")
+                continue
             ax.loglog(x[ok], e[ok], "o-", ms=4, color=colours[label],
                       label=f"{label}: order {o:.2f}" if math.isfinite(o) else f"{label}: no fit")
         ax.axhline(ERROR_FLOOR, color="0.6", ls=":", lw=0.8, label="fit floor")
@@ -145,7 +149,7 @@ def summarise(results, out) -> dict:
         ax.set_xticklabels([str(t) for t in sorted(ticks)], fontsize=8)
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("elements N")
-        ax.set_ylabel(f"max over l = 2..{LMAX} of |gamma_l - gamma_l,exact| / gamma_l,exact (-)")
+        ax.set_ylabel(f"max relative rate error, l = 2..{LMAX} (-)")
         ax.set_title(f"{titles[d]} (dissipation {d})", fontsize=10)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="lower left")
@@ -179,8 +183,10 @@ def summarise(results, out) -> dict:
           + (". The FEM solver has no linearised modes in this installation."
              if not fem_available() else "."))
     return {"figures": [{"file": "rates_convergence.png", "data": "rates_convergence.csv",
-                         "caption": f"Largest relative error of the rates gamma_l, l = 2..{LMAX}, "
-                                    "against the number of elements, per dissipation; fitted "
+                         "caption": f"Largest relative error max_l |gamma_l - gamma_l,exact| / "
+                                    f"gamma_l,exact over l = 2..{LMAX} (rates in kappa/(mu R0^2) "
+                                    "or kappa/(mu_hat R0^4)) against the number of elements, "
+                                    "per dissipation; fitted "
                                     "orders (finest three points above the floor) in the legends."}],
             "tables": [{"caption": "Fitted orders (max over l and l = 2 alone) and the finest "
                                    "resolution",

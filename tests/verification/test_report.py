@@ -1,0 +1,110 @@
+"""vesicle verify: the report's files, its sections' fallbacks, and the headless-browser check."""
+import json
+import pathlib
+import types
+
+import pytest
+
+from verification import report, screenshot, studies
+from verification.cli import build_parser
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory):
+    """A quick report with one canonical case and one cheap study (rates on short ladders),
+    serial, without the screenshot (the cases are chosen in this process)."""
+    from verification.studies import rates
+
+    out = tmp_path_factory.mktemp("report")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(report, "STATIC_CASES", report.STATIC_CASES[:1])
+        mp.setitem(rates._ELEMENTS, "quick", (8, 16, 24))
+        mp.setitem(rates._FEM_ELEMENTS, "quick", (8, 16))
+        status = report.main(quick=True, out=str(out), serial=True, quiet=True,
+                             studies_only=("rates",), screenshot=False)
+    return out, status
+
+
+def test_report_files_and_figures(quick_report):
+    out, status = quick_report
+    assert status == 0
+    for name in ("index.html", "summary.md", "results.json"):
+        assert (out / name).stat().st_size > 0
+    srcs = screenshot.image_sources(out / "index.html")
+    assert "rates/rates_convergence.png" in srcs
+    for src in srcs:                      # every figure is a valid PNG next to the page
+        assert screenshot.png_size(out / src) is not None, src
+    data = json.loads((out / "results.json").read_text())
+    names = [s["name"] for s in data["sections"]]
+    assert names == ["equilibrium", "rates"]          # the canonical table stays first
+    for s in data["sections"]:
+        assert s["status"] == "ok"
+        for f in s["figures"]:
+            assert (out / f["data"]).stat().st_size > 0
+    # every claim of the page is in the summary with the same verdict
+    md = (out / "summary.md").read_text()
+    for s in data["sections"]:
+        for c in s["claims"]:
+            assert c["claim"].replace("|", "\\|") in md
+    page = (out / "index.html").read_text()
+    assert "<script" not in page and "http://" not in page and "https://" not in page
+    assert data["header"]["version"] in page and data["header"]["git"] in page
+
+
+def test_missing_and_failing_studies_become_sections(tmp_path, monkeypatch):
+    with pytest.raises(studies.StudyUnavailable):
+        studies.load("no_such_study")
+    sec = report._section("no_such_study", "x", "quick", None, tmp_path, False)
+    assert sec["status"] == "missing" and "not in this installation" in sec["message"]
+
+    def boom(level):
+        raise ZeroDivisionError("broken study")
+
+    broken = types.SimpleNamespace(NAME="broken", TITLE="Broken", cases=boom, run_case=None,
+                                   summarise=None)
+    monkeypatch.setattr(studies, "load", lambda name: broken)
+    sec = report._section("broken", "x", "quick", lambda m: m.cases("quick"), tmp_path, False)
+    assert sec["status"] == "failed" and "ZeroDivisionError: broken study" in sec["message"]
+
+
+def test_every_study_is_registered():
+    assert studies.STUDIES == ("statics", "phase", "rates", "scenes", "crossover", "crosscode",
+                               "stability")
+    for name in ("statics", "phase", "rates"):
+        m = studies.load(name)
+        assert m.NAME == name
+        for level in studies.LEVELS:
+            assert m.cases(level)
+            json.dumps(m.cases(level))
+
+
+def test_cli_options():
+    p = build_parser()
+    a = p.parse_args(["verify", "--quick", "--serial", "--out", "x"])
+    assert a.quick and a.serial and a.scheduler is None and a.out == "x"
+    a = p.parse_args(["verify", "--scheduler", "tcp://127.0.0.1:8786"])
+    assert a.scheduler == "tcp://127.0.0.1:8786" and not a.serial
+    with pytest.raises(SystemExit):
+        p.parse_args(["verify", "--serial", "--scheduler", "tcp://127.0.0.1:8786"])
+
+
+@pytest.mark.skipif(screenshot.find_chromium() is None,
+                    reason="chromium not installed (apt-get install -y chromium)")
+def test_headless_chromium_renders_every_figure(quick_report):
+    out, _ = quick_report
+    res = screenshot.check(out / "index.html", out / "screenshot.png")
+    assert res["status"] == "ok", res["message"]
+    assert len(res["images"]) == len(screenshot.image_sources(out / "index.html")) >= 2
+    assert screenshot.png_size(out / "screenshot.png") == screenshot.WINDOW
+
+
+def test_screenshot_detects_a_missing_figure_and_a_blank_page(tmp_path):
+    page = tmp_path / "index.html"
+    page.write_text('<html><body><img src="missing.png"></body></html>')
+    if screenshot.find_chromium() is None:
+        assert screenshot.check(page, tmp_path / "s.png")["status"] == "skipped"
+        return
+    res = screenshot.check(page, tmp_path / "s.png")
+    assert res["status"] == "failed"
+    assert "missing.png missing or not a valid PNG" in res["message"]
+    assert "blank" in res["message"]                  # nothing but a broken-image icon
