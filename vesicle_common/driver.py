@@ -312,6 +312,9 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
     until = None if itg.until == "equilibrium" else itg.until / tau
     fingerprint = scene_fingerprint(sc)
     cls = METHODS[itg.method]
+    if outdir is not None and outdir.is_dir():  # temporaries of a killed run's writes
+        for stale in [*outdir.glob(".tmp-*"), *outdir.glob("surface/.tmp-*")]:
+            stale.unlink(missing_ok=True)
     if resume:
         if ck_path is None or not ck_path.is_file():
             raise ValueError(f"cannot resume: no checkpoint {CHECKPOINT} in "

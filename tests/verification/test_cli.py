@@ -49,3 +49,47 @@ def test_non_convergence_is_reported(capsys):
                  "--elements", "4", "--json"])
     d = json.loads(capsys.readouterr().out)
     assert code == 1 and d["converged"] is False
+
+
+def test_scenes_lists_every_shipped_file_with_its_description(capsys):
+    from vesicle_common import scenes
+
+    assert main(["scenes", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["name"] for r in rows] == scenes.shipped() and len(rows) >= 8
+    for r in rows:
+        assert r["description"] == scenes.load(r["name"]).description != ""
+    assert main(["scenes"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == len(rows) and all(ln.split()[0] == r["name"] for ln, r in zip(out, rows))
+
+
+def test_scenes_picks_up_whatever_is_in_the_folder(tmp_path, monkeypatch, capsys):
+    from vesicle_common import scenes
+
+    (tmp_path / "zz-new.toml").write_text('description = "a new one"\n')
+    (tmp_path / "broken.toml").write_text("[initial\n")
+    monkeypatch.setattr(scenes, "_scene_dir", lambda: tmp_path)
+    assert main(["scenes", "--json"]) == 0
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)}
+    assert set(rows) == {"zz-new", "broken"}
+    assert rows["zz-new"]["description"] == "a new one"
+    assert rows["broken"]["description"].startswith("(invalid scene")
+
+
+def test_relax_by_name_reaches_the_shipped_scene(monkeypatch, capsys):
+    """``vesicle relax NAME`` loads the shipped file (the run itself is replaced: shipped scenes
+    take minutes)."""
+    from spline_ref import relaxation
+
+    seen = {}
+
+    def fake_run(scene, out=None, quiet=False):
+        from vesicle_common import scenes
+
+        seen["scene"] = scenes.load(scene)
+        return {"status": "finished"}
+
+    monkeypatch.setattr(relaxation, "run", fake_run)
+    assert main(["relax", "oblate-l2", "--json"]) == 0
+    assert seen["scene"].name == "oblate-l2" and seen["scene"].initial.branch == "oblate"

@@ -1,0 +1,117 @@
+"""Kill a real ``vesicle relax`` with SIGKILL after its first checkpoint, resume it, and compare
+with an uninterrupted run: the same accepted steps and the same final energy (bit for bit in
+practice; the acceptance bound is 1e-12 relative); no file in the folder is half-written."""
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from spline_ref import relaxation as R
+from vesicle_common import driver
+from vesicle_common import scenes as Sc
+
+SCENE = """
+name = "resume-{method}"
+[initial]
+shape = "mode"
+l = 2
+amplitude = 0.05
+[physics]
+dissipation = ["l2"]
+constrain_volume = true
+[discretization]
+elements = 8
+degree = 4
+[integrator]
+method = "{method}"
+rtol = 1e-8
+atol = 1e-11
+until = 5e-3
+[output]
+every = 1e-4
+"""
+
+
+def every_file_loads(d):
+    import matplotlib.image as mpimg
+    import meshio
+
+    seen = []
+    for root, _, files in os.walk(d):
+        for f in files:
+            p = os.path.join(root, f)
+            if f.startswith(".tmp-"):
+                continue  # a temporary of the killed write: never an output name
+            seen.append(f)
+            if f.endswith(".npz"):
+                with np.load(p, allow_pickle=False) as z:
+                    [z[k] for k in z.files]
+            elif f.endswith(".json"):
+                json.loads(open(p).read())
+            elif f.endswith(".vtu"):
+                meshio.read(p)
+            elif f.endswith(".png"):
+                mpimg.imread(p)
+            elif f.endswith(".pvd"):
+                import xml.etree.ElementTree as ET
+
+                ET.parse(p)
+            else:
+                raise AssertionError(f"unexpected file {p}")
+    return seen
+
+
+def vesicle(*args):
+    return [sys.executable, "-m", "verification", *args]
+
+
+@pytest.mark.parametrize("method", ["bdf2", "radau"])
+def test_sigkill_then_resume_ends_identically(method, tmp_path):
+    path = tmp_path / f"{method}.toml"
+    path.write_text(SCENE.format(method=method))
+    out = tmp_path / "run"
+    with driver.options(plots=False, surfaces=False):
+        ref = R.run(Sc.load(str(path)), out=tmp_path / "ref", quiet=True)
+    assert ref["status"] == "finished"
+
+    proc = subprocess.Popen(vesicle("relax", str(path), "--out", str(out), "--quiet",
+                                    "--checkpoint-steps", "10"),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    ck = out / "checkpoint.npz"
+    t0 = time.monotonic()
+    while not ck.exists():
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() - t0 < 60, "no checkpoint after 60 s"
+        time.sleep(0.01)
+    time.sleep(random.Random(os.getpid()).uniform(0.0, 0.5))
+    assert proc.poll() is None, "the run ended before it could be killed: lengthen the scene"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    proc.stderr.close()
+    assert proc.returncode == -signal.SIGKILL
+    assert "checkpoint.npz" in every_file_loads(out)
+    from vesicle_common import checkpoint
+
+    killed_at = checkpoint.read(ck)["integrator"]["nsteps"]
+    assert 10 <= killed_at < ref["steps"]
+
+    res = subprocess.run(vesicle("relax", str(path), "--out", str(out), "--resume", "--json"),
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    got = json.loads(res.stdout)
+    assert got["resumed"] == 1 and got["status"] == "finished"
+    assert got["steps"] == ref["steps"] and got["rejected"] == ref["rejected"]
+    assert abs(got["final_energy"] / ref["final_energy"] - 1) <= 1e-12
+    assert got["final_energy"] == ref["final_energy"]  # measured: identical bits
+    a = np.load(tmp_path / "ref" / "trajectory.npz")
+    b = np.load(out / "trajectory.npz")
+    assert np.array_equal(a["e"], b["e"]) and np.array_equal(a["state"], b["state"])
+    files = every_file_loads(out)
+    assert {"summary.json", "trajectory.npz", "surface.pvd", "energy.png"} <= set(files)
+    assert not [f for f in os.listdir(out) if f.startswith(".tmp-")]
