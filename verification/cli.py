@@ -204,7 +204,8 @@ def cmd_render(args) -> int:
     try:
         times = [float(t) for t in args.times.split(",") if t.strip()] if args.times else None
     except ValueError:
-        raise UsageError(f"--times must be a comma list of times in seconds, got {args.times!r}")
+        raise UsageError(f"--times must be a comma list of times in seconds, "
+                         f"got {args.times!r}") from None
     if args.frames is not None and args.frames < 1:
         raise UsageError(f"--frames must be >= 1, got {args.frames}")
     try:

@@ -71,7 +71,7 @@ def render_series(pvd: str, out_dir: str, field: str | None = "H", window=(800, 
         plotter.camera_position = [(1.2 * span, 3.4 * span, 0.9 * span), (0, 0, 0.5 * (
             bounds[:, 4].min() + bounds[:, 5].max())), (0, 0, 1)]
         path = os.path.join(out_dir, f"frame_{k:04d}.png")
-        _atomic_write(path, lambda tmp: plotter.screenshot(tmp))
+        _atomic_write(path, lambda tmp, p=plotter: p.screenshot(tmp))
         plotter.close()
         paths.append(path)
     return paths
