@@ -32,7 +32,7 @@ degree = 4
 method = "{method}"
 rtol = 1e-8
 atol = 1e-11
-until = 5e-3
+until = 3e-3
 [output]
 every = 1e-4
 """

@@ -123,11 +123,12 @@ def test_scene_methods_are_integrators():
 
 
 def test_shipped_scenes_load():
-    """One scene per case of the seed's results chapter that needs no bulk fluid."""
+    """One scene per case of the seed's results chapter (the bulk-fluid ones are added by their
+    own helper: whatever is in the folder must load, with a description for vesicle scenes)."""
     names = Sc.shipped()
     assert {"oblate-l2", "oblate-membrane", "pear-l2", "pear-membrane", "pear-l2-free",
             "pear-membrane-free", "stomatocyte-l2", "stomatocyte-membrane"} <= set(names)
     for name in names:
         s = Sc.load(name)
         assert s.name == name and Sc.load(name + ".toml") == s
-        assert s.initial.shape == "equilibrium" and "stokes" not in s.physics.dissipation
+        assert s.initial.shape == "equilibrium" and s.description
