@@ -12,8 +12,10 @@ on the velocity. Columns built here:
   gradients of the functionals; continuum: -∫ v_n dS and -∫ H v_n dS);
 * local inextensibility ``∫ q div_s v dS = 0`` for every q of a pressure (tension) space Q_h, with
   ``div_s v = (r v_t)'/(a r) - H v_n = (r' rdot' + z' zdot')/a^2 + rdot/r``. Q_h is the B-spline
-  space of degree ``p - drop`` on the same knot spans (``drop`` = 1 by default); its inf-sup
-  constant with the velocity space is measured by :func:`inf_sup`;
+  space of degree ``p - drop`` on every ``coarsen``-th knot of the velocity's knot vector
+  (``drop`` = 1, ``coarsen`` = :data:`PRESSURE_COARSENING` = 2 by default; on the velocity's own
+  spans the constraint locks, see :data:`PRESSURE_COARSENING`); its inf-sup constant with the
+  velocity space is measured by :func:`inf_sup`;
 * axial translation (membrane flow without bulk fluid, where it costs nothing):
   ``∫ zdot dS = 0``, i.e. the centroid does not move (for an inextensible flow
   d/dt ∫ z dS = ∫ zdot dS).
@@ -69,12 +71,81 @@ DEFAULT_DEGREE = 5
 
 
 # ------------------------------------------------------------------------------ constraints
-def pressure_basis(basis: SplineBasis, drop: int = 1) -> SplineBasis:
-    """B-splines of degree ``p - drop`` on the same spans and Gauss points as ``basis``."""
-    q = basis.degree - drop
-    if q < 1 or drop < 0:
-        raise ValueError(f"pressure degree p - drop must be >= 1 (p={basis.degree}, drop={drop})")
-    return SplineBasis(basis.elements, q, nquad=basis.nquad, nderiv=1)
+#: pressure spans per velocity span: the tension field lives on every PRESSURE_COARSENING-th
+#: knot. With the pressure on the velocity's own spans (coarsening 1) the discrete local
+#: inextensibility locks non-spherical shapes: the stomatocyte quenched at v = 0.55 (24 elements,
+#: degree 5) stops at a state that is stable for the discrete flow (smallest linearised rate
+#: +2.4 / tau) but far from stationary (residual 0.56 of the initial one), whereas at that same
+#: state a pressure space coarsened by 2, 3 or 4 gives W = 0.209, 0.213, 0.214 (against 4e-6)
+#: and the flow goes on. Coarsening keeps the inf-sup condition (a subspace of pressures can
+#: only raise the inf-sup constant) and the modes' rates converge as before (tests).
+PRESSURE_COARSENING = 2
+
+
+class PressureSpace:
+    """The tension (pressure) space of local inextensibility: B-splines of degree ``p - drop``
+    on every ``coarsen``-th knot of the velocity's knot vector (nested in the degree ``p - drop``
+    splines on the velocity's spans, so everything is evaluated on the velocity's spans and Gauss
+    points). ``fine`` is that fine spline basis and ``R`` (fine.n, n) holds the fine
+    coefficients of each pressure basis function (the identity for ``coarsen = 1``)."""
+
+    def __init__(self, basis: SplineBasis, drop: int = 1, coarsen: int = PRESSURE_COARSENING):
+        q = basis.degree - drop
+        if q < 1 or drop < 0:
+            raise ValueError(f"pressure degree p - drop must be >= 1 (p={basis.degree}, "
+                             f"drop={drop})")
+        coarsen = int(coarsen)
+        if coarsen < 1 or coarsen > basis.elements:
+            raise ValueError(f"pressure coarsening must be in 1..elements, got {coarsen}")
+        self.fine = SplineBasis(basis.elements, q, nquad=basis.nquad, nderiv=1)
+        self.degree, self.coarsen, self.elements = q, coarsen, basis.elements
+        self.R = _coarsening_matrix(basis.elements, q, coarsen)
+        self.n = self.R.shape[1]
+
+    @property
+    def knots(self) -> np.ndarray:
+        """Knot vector of the pressure space."""
+        inner = np.arange(1, self.elements)[self.coarsen - 1::self.coarsen] / self.elements
+        inner = inner[inner < 1.0]
+        q = self.degree
+        return np.concatenate([np.zeros(q + 1), inner, np.ones(q + 1)])
+
+    def evaluate(self, u, nderiv: int = 0) -> np.ndarray:
+        """(nderiv+1, len(u), n) values (and derivatives) of the pressure basis at ``u``."""
+        return self.fine.evaluate(u, nderiv) @ self.R
+
+
+_COARSENING: dict = {}
+
+
+def _coarsening_matrix(elements: int, q: int, coarsen: int) -> np.ndarray:
+    key = (elements, q, coarsen)
+    if key not in _COARSENING:
+        from scipy.interpolate import BSpline
+
+        fine = SplineBasis(elements, q)
+        if coarsen == 1:
+            R = np.eye(fine.n)
+        else:
+            inner = np.arange(1, elements)[coarsen - 1::coarsen] / elements
+            kc = np.concatenate([np.zeros(q + 1), inner, np.ones(q + 1)])
+            nc = kc.size - q - 1
+            # nested spaces: the fine coefficients are exact (least squares on enough points)
+            x = np.linspace(0.0, 1.0, 8 * fine.n)
+            Af = np.nan_to_num(BSpline(fine.knots, np.eye(fine.n), q, extrapolate=False)(x))
+            Ac = np.nan_to_num(BSpline(kc, np.eye(nc), q, extrapolate=False)(x))
+            Af[-1], Ac[-1] = 0.0, 0.0
+            Af[-1, -1], Ac[-1, -1] = 1.0, 1.0  # the right end value (BSpline is right-open)
+            R = np.linalg.lstsq(Af, Ac, rcond=None)[0]
+            R[np.abs(R) < 1e-13] = 0.0
+        _COARSENING[key] = R
+    return _COARSENING[key]
+
+
+def pressure_basis(basis: SplineBasis, drop: int = 1,
+                   coarsen: int = PRESSURE_COARSENING) -> PressureSpace:
+    """The :class:`PressureSpace` of the velocity basis ``basis``."""
+    return PressureSpace(basis, drop, coarsen)
 
 
 def _velocity_operator(basis: SplineBasis):
@@ -89,9 +160,11 @@ def _velocity_operator(basis: SplineBasis):
     return B, dofs
 
 
-def inextensibility(geom: Geometry, qbasis: SplineBasis) -> np.ndarray:
-    """(2n, nq) matrix: column I is the velocity gradient of ∫ q_I div_s v dS."""
+def inextensibility(geom: Geometry, space) -> np.ndarray:
+    """(2n, nq) matrix: column I is the velocity gradient of ∫ q_I div_s v dS, q_I the basis of
+    ``space`` (a :class:`PressureSpace`, or a SplineBasis on the velocity's spans)."""
     basis = geom.basis
+    qbasis, R = (space.fine, space.R) if isinstance(space, PressureSpace) else (space, None)
     if qbasis.elements != basis.elements or qbasis.nquad != basis.nquad:
         raise ValueError("pressure basis must share the spans and Gauss points of the velocity")
     B, dofs = _velocity_operator(basis)
@@ -99,16 +172,28 @@ def inextensibility(geom: Geometry, qbasis: SplineBasis) -> np.ndarray:
     loc = np.einsum("eqm,eqk,eq->emk", G, qbasis.N[0], geom.dS)
     L = np.zeros((2 * basis.n, qbasis.n))
     np.add.at(L, (dofs[:, :, None], qbasis.conn[:, None, :]), loc)
-    return L
+    return L if R is None else L @ R
 
 
-def pressure_mass(geom: Geometry, qbasis: SplineBasis) -> np.ndarray:
+def pressure_mass(geom: Geometry, space) -> np.ndarray:
     """(nq, nq) mass matrix ∫ q_I q_J dS of the pressure space."""
+    qbasis, R = (space.fine, space.R) if isinstance(space, PressureSpace) else (space, None)
     Nq = qbasis.N[0]
     loc = np.einsum("eqi,eqj,eq->eij", Nq, Nq, geom.dS)
     M = np.zeros((qbasis.n, qbasis.n))
     np.add.at(M, (qbasis.conn[:, :, None], qbasis.conn[:, None, :]), loc)
-    return M
+    return M if R is None else R.T @ M @ R
+
+
+def local_areas(geom: Geometry, space) -> np.ndarray:
+    """(nq,) the local areas ∫ q_I dS of the pressure basis (their sum is the area); under
+    local inextensibility d/dt ∫ q_I dS = ∫ q_I div_s v dS = (L^T Pdot)_I with L of
+    :func:`inextensibility`, so the flow keeps them constant."""
+    qbasis, R = (space.fine, space.R) if isinstance(space, PressureSpace) else (space, None)
+    loc = np.einsum("eqk,eq->ek", qbasis.N[0], geom.dS)
+    out = np.zeros(qbasis.n)
+    np.add.at(out, qbasis.conn, loc)
+    return out if R is None else R.T @ out
 
 
 def area_rate(geom: Geometry) -> np.ndarray:
@@ -129,13 +214,13 @@ def translation_rate(geom: Geometry) -> np.ndarray:
 
 
 def constraint_matrix(geom: Geometry, dissipation=("l2",), volume: bool = False,
-                      drop: int = 1) -> np.ndarray:
+                      drop: int = 1, coarsen: int = PRESSURE_COARSENING) -> np.ndarray:
     """(2n, m) L for the named flow: poles; local inextensibility and axial translation if the
     membrane term is present, else the global area rate; the volume rate if ``volume``."""
     names = _check_names(dissipation)
     cols = [pole_rows(geom.basis.n).T]
     if "membrane" in names:
-        cols.append(inextensibility(geom, pressure_basis(geom.basis, drop)))
+        cols.append(inextensibility(geom, pressure_basis(geom.basis, drop, coarsen)))
         cols.append(translation_rate(geom)[:, None])
     else:
         cols.append(area_rate(geom)[:, None])
@@ -153,7 +238,8 @@ def admissible_velocities(L: np.ndarray) -> np.ndarray:
     return Z
 
 
-def inf_sup(elements: int, degree: int, drop: int = 1, P=None) -> float:
+def inf_sup(elements: int, degree: int, drop: int = 1, P=None,
+            coarsen: int = PRESSURE_COARSENING) -> float:
     """Discrete inf-sup constant of (velocity splines of degree p, pressure degree p - drop).
 
     beta = min_q sup_v ∫ q div_s v dS / (|v|_V |q|_0), with |v|_V^2 = 2 W_membrane + ∫ |v|^2 dS
@@ -164,7 +250,7 @@ def inf_sup(elements: int, degree: int, drop: int = 1, P=None) -> float:
     basis = SplineBasis(elements, degree)
     P = unit_sphere(basis) if P is None else P
     geom = Geometry(basis, P)
-    qb = pressure_basis(basis, drop)
+    qb = pressure_basis(basis, drop, coarsen)
     A = damping(geom, ["l2", "membrane"], mu_tilde=1.0)
     Z = pole_map(basis.n, fix_translation=False)
     Lz = Z.T @ inextensibility(geom, qb)
@@ -227,18 +313,50 @@ def _normal_velocity(basis, geom, V):
 
 
 def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, scene=None,
-          drop: int = 1, mu_tilde=None) -> dict:
+          drop: int = 1, mu_tilde=None, mu_hat: float = 1.0, mu: float = 1.0,
+          mu_b: float = 1.0, coarsen: int = PRESSURE_COARSENING) -> dict:
     """Linearised amplitude relaxation rates gamma_l, l = 2..lmax, of the unit sphere.
 
-    Unit material constants (kappa = R0 = 1, mu_hat = mu = 1; rates in kappa / (mu R0^2) or
-    kappa / (mu_hat R0^4)). ``dissipation``: list (or comma string) of ``l2``, ``membrane``.
-    ``tension``: sigma in kappa / R0^2; the pressure is 2 sigma so that the sphere is stationary.
-    Each rate is the eigenvalue whose eigenvector's normal velocity has the largest share in
-    P_l(cos theta); ``purity`` is that share (1 for a clean mode). Returns a JSON-able dict.
+    Unit material constants by default (kappa = R0 = 1, mu_hat = mu = mu_b = 1; rates in
+    kappa / (mu R0^2), kappa / (mu_b R0^3) or kappa / (mu_hat R0^4)); ``mu_hat``, ``mu``,
+    ``mu_b`` are the viscosities in those units. ``scene`` (a Scene, TOML path or shipped name):
+    its material constants (SI) instead, and the rates are returned in 1/s (``rates_si``, with
+    ``rates`` in 1/tau, tau = the scene's viscous time, also given). ``dissipation``: list (or
+    comma string) of ``l2``, ``membrane``, ``stokes``. ``tension``: sigma in kappa / R0^2; the
+    pressure is 2 sigma so that the sphere is stationary. Each rate is the eigenvalue whose
+    eigenvector's normal velocity has the largest share in P_l(cos theta); ``purity`` is that
+    share (1 for a clean mode). Returns a JSON-able dict.
     """
     t0 = time.perf_counter()
+    tau = None
     if scene is not None:
-        raise ValueError("scene files are not supported by spline_ref.dynamics.modes yet")
+        from vesicle_common.scenes import load
+
+        sc = load(scene)
+        m = sc.material
+        tau = sc.viscous_time()
+        mu_hat = m.l2_friction * m.radius**4 / (m.kappa * tau)
+        mu = m.membrane_viscosity * m.radius**2 / (m.kappa * tau)
+        mu_b = m.bulk_viscosity * m.radius**3 / (m.kappa * tau)
+        if elements is None:
+            elements = sc.discretization.elements
+        if degree is None:
+            degree = sc.discretization.degree
+    out = _modes(dissipation, tension, lmax, elements, degree, drop, mu_tilde, mu_hat, mu, mu_b,
+                 coarsen)
+    if tau is not None:
+        out["scene"] = sc.name
+        out["time_unit_s"] = tau
+        out["rates_si"] = {k: v / tau for k, v in out["rates"].items()}
+        out["reference_si"] = {k: v / tau for k, v in out["reference"].items()}
+        out["rate_units"] = "rates: 1/tau (tau = time_unit_s); rates_si: 1/s"
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _modes(dissipation, tension, lmax, elements, degree, drop, mu_tilde, mu_hat, mu, mu_b,
+           coarsen):
+    t0 = time.perf_counter()
     names, stokes = _split_stokes(dissipation)
     elements = DEFAULT_ELEMENTS if elements is None else int(elements)
     degree = DEFAULT_DEGREE if degree is None else int(degree)
@@ -261,16 +379,18 @@ def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, 
     if stokes:
         from .stokes import SingleLayer, bulk_damping
 
-        D = bulk_damping(SingleLayer(basis), P)
+        D = bulk_damping(SingleLayer(basis), P, mu_b=mu_b)
         if names:  # the fluid fixes the tangential motion: no artificial L2 tangential term
-            D = D + damping(geom, names, mu_tilde=0.0 if mu_tilde is None else mu_tilde)
+            D = D + damping(geom, names, mu_hat=mu_hat, mu=mu,
+                            mu_tilde=0.0 if mu_tilde is None else mu_tilde)
         # an inextensible membrane in the fluid: local inextensibility (which implies volume
         # conservation on the sphere), no translation constraint (the fluid holds the vesicle)
         L = np.concatenate([pole_rows(basis.n).T,
-                            inextensibility(geom, pressure_basis(basis, drop))], axis=1)
+                            inextensibility(geom, pressure_basis(basis, drop, coarsen))],
+                           axis=1)
     else:
-        D = damping(geom, names, mu_tilde=mu_tilde)
-        L = constraint_matrix(geom, names, drop=drop)
+        D = damping(geom, names, mu_hat=mu_hat, mu=mu, mu_tilde=mu_tilde)
+        L = constraint_matrix(geom, names, drop=drop, coarsen=coarsen)
     Z = admissible_velocities(L)
     Kz, Dz = Z.T @ K @ Z, Z.T @ D @ Z
     gam, X = eigh(0.5 * (Kz + Kz.T), 0.5 * (Dz + Dz.T))
@@ -290,18 +410,21 @@ def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, 
         k = int(np.argmax(share[:, l]))
         rates[str(l)] = float(gam[k])
         purity[str(l)] = float(share[k, l])
-        ref = float(reference_rate(l, names + (("stokes",) if stokes else ()), tension))
+        ref = float(reference_rate(l, names + (("stokes",) if stokes else ()), tension,
+                                   mu_hat=mu_hat, mu=mu, mu_b=mu_b))
         errors[str(l)] = float(abs(gam[k] - ref) / abs(ref))
     return {
         "solver": "spline",
         "rates": rates,
         "reference": {str(l): float(reference_rate(l, names + (("stokes",) if stokes else ()),
-                                                   tension)) for l in range(2, lmax + 1)},
+                                                   tension, mu_hat=mu_hat, mu=mu, mu_b=mu_b))
+                      for l in range(2, lmax + 1)},
         "relative_error": errors,
         "purity": purity,
         "elements": elements,
         "degree": degree,
         "pressure_degree": degree - drop if ("membrane" in names or stokes) else None,
+        "pressure_coarsening": coarsen if ("membrane" in names or stokes) else None,
         "dissipation": list(names) + (["stokes"] if stokes else []),
         "tension": tension,
         "pressure": 2.0 * tension,
@@ -316,16 +439,16 @@ def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, 
 
 # ------------------------------------------------------------------------------ the flow
 def flow_constraints(geom: Geometry, dissipation=("l2",), volume: bool = False,
-                     drop: int = 1) -> np.ndarray:
+                     drop: int = 1, coarsen: int = PRESSURE_COARSENING) -> np.ndarray:
     """(2n, m) L of the flow. Without bulk fluid: :func:`constraint_matrix`. With ``stokes``: the
     poles, local inextensibility and the volume rate (always: the deflated bulk damping of
     :func:`spline_ref.stokes.bulk_damping` needs it), and no translation column (the fluid holds
     the vesicle)."""
     names, stokes = _split_stokes(dissipation)
     if not stokes:
-        return constraint_matrix(geom, names, volume=volume, drop=drop)
+        return constraint_matrix(geom, names, volume=volume, drop=drop, coarsen=coarsen)
     return np.concatenate([pole_rows(geom.basis.n).T,
-                           inextensibility(geom, pressure_basis(geom.basis, drop)),
+                           inextensibility(geom, pressure_basis(geom.basis, drop, coarsen)),
                            volume_rate(geom)[:, None]], axis=1)
 
 
@@ -348,7 +471,7 @@ def flow_damping(basis: SplineBasis, geom: Geometry, P, dissipation=("l2",), mu_
 
 def flow_velocity(basis: SplineBasis, P, dissipation=("l2",), C0: float = 0.0, kappa: float = 1.0,
                   volume: bool = False, drop: int = 1, mu_hat: float = 1.0, mu_tilde=None,
-                  mu: float = 1.0, mu_b: float = 1.0):
+                  mu: float = 1.0, mu_b: float = 1.0, coarsen: int = PRESSURE_COARSENING):
     """Velocity of the constrained gradient flow at the curve P.
 
     Solves the KKT system [[D, L], [L^T, 0]] [Pdot, lambda] = [-dE/dP, 0] (D of
@@ -360,7 +483,7 @@ def flow_velocity(basis: SplineBasis, P, dissipation=("l2",), C0: float = 0.0, k
     f = -F.energy(C0=C0, kappa=kappa).gradient(geom)
     D = flow_damping(basis, geom, P, dissipation, mu_hat=mu_hat, mu_tilde=mu_tilde, mu=mu,
                      mu_b=mu_b)
-    L = flow_constraints(geom, dissipation, volume=volume, drop=drop)
+    L = flow_constraints(geom, dissipation, volume=volume, drop=drop, coarsen=coarsen)
     m = L.shape[1]
     A = np.block([[D, L], [L.T, np.zeros((m, m))]])
     rhs = np.concatenate([f, np.zeros(m)])

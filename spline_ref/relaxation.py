@@ -41,6 +41,8 @@ from .shapes import classify, spheroid
 
 S0 = 4.0 * np.pi
 EIGHT_PI = 8.0 * np.pi
+#: restore the local area distribution after each step under local inextensibility
+LOCAL_PROJECTION = True
 #: the driver's stall criterion (kept here for the callers of the former layout)
 STALL_RATIO = driver.STALL_RATIO
 
@@ -77,12 +79,23 @@ def initial_curve(scene: Scene):
 
 # ------------------------------------------------------------------------------ projection
 class Projection:
-    """Restore area 4 pi (and volume V0) along pole-regular constraint gradients."""
+    """Restore area 4 pi (and volume V0) along pole-regular constraint gradients; with ``local``
+    (a :class:`spline_ref.dynamics.PressureSpace`) the local area distribution
+    c_I(P) = ∫ q_I dS (q_I the pressure basis, whose sum is 1, so the global area is among them)
+    is restored to its initial values instead of the global area alone. The gradients of c_I
+    are the local inextensibility columns (d/dt ∫ q dS = ∫ q div_s v dS)."""
 
-    def __init__(self, basis: SplineBasis, V0: float | None, tol: float = 2e-16, maxiter: int = 6):
+    def __init__(self, basis: SplineBasis, V0: float | None, tol: float = 2e-16, maxiter: int = 6,
+                 local=None, P0=None):
         self.basis, self.V0, self.tol, self.maxiter = basis, V0, tol, maxiter
         T = pole_map(basis.n, fix_translation=False)
         self.Pi = T @ np.linalg.pinv(T)  # orthogonal projector onto pole-regular vectors
+        self.local = local
+        if local is not None:
+            g0 = Geometry(basis, P0)
+            self.c0 = Dy.local_areas(g0, local)
+        #: the largest relative error of the local areas before each projection
+        self.local_drift = []
 
     def errors(self, P):
         g = Geometry(self.basis, P)
@@ -94,17 +107,27 @@ class Projection:
         """(P restored, (relative area error, relative volume error) before the projection)."""
         P = np.array(P, dtype=float)
         ea, ev, g = self.errors(P)
-        for _ in range(self.maxiter):
-            c = [g.area - S0]
-            grads = [F.area().gradient(g)]
+        for it in range(self.maxiter):
+            if self.local is None:
+                c = [g.area - S0]
+                grads = [F.area().gradient(g)[:, None]]
+                scale = [S0]
+            else:
+                cl = Dy.local_areas(g, self.local) - self.c0
+                if it == 0:
+                    self.local_drift.append(float(np.abs(cl).max() / np.abs(self.c0).max()))
+                c = list(cl)
+                grads = [Dy.inextensibility(g, self.local)]
+                scale = list(np.abs(self.c0))
             if self.V0 is not None:
                 c.append(g.volume - self.V0)
-                grads.append(F.volume().gradient(g))
-            c = np.array(c)
-            scale = np.array([S0] + ([abs(self.V0)] if self.V0 is not None else []))
-            if np.all(np.abs(c) <= self.tol * scale):
+                grads.append(F.volume().gradient(g)[:, None])
+                scale.append(abs(self.V0))
+            c, scale = np.array(c), np.array(scale)
+            if np.all(np.abs(c) <= self.tol * scale) or (it > 0 and np.all(
+                    np.abs(c) <= 4 * self.tol * scale.max())):
                 break
-            Gr = np.array(grads).T  # (2n, m)
+            Gr = np.concatenate(grads, axis=1)  # (2n, m)
             G = self.Pi @ Gr
             P = P - G @ np.linalg.solve(Gr.T @ G, c)
             g = Geometry(self.basis, P)
@@ -172,7 +195,14 @@ class SplineModel:
         self.energy = F.energy(C0=self.c0)
         if P0 is not None:
             self.V_init = Geometry(self.basis, P0).volume
-            self.projection = Projection(self.basis, self.V_init if self.volume else None)
+            # local inextensibility with a material mesh: the local area distribution is an
+            # invariant of the flow, restored with the global one (not under ALE motion, where
+            # the control points are not material)
+            self.local = (("membrane" in names or "stokes" in names) and not self.ale
+                          and LOCAL_PROJECTION)
+            space = Dy.pressure_basis(self.basis, self.kw.get("drop", 1)) if self.local else None
+            self.projection = Projection(self.basis, self.V_init if self.volume else None,
+                                         local=space, P0=P0)
 
     def velocity(self, P):
         Pdot, _, W = Dy.flow_velocity(self.basis, P, **self.kw)
@@ -201,7 +231,9 @@ class SplineModel:
         return sample(self.basis, P, np.linspace(0.0, 1.0, m))
 
     def arrays(self) -> dict:
-        return {"knots": self.basis.knots, "degree": self.basis.degree}
+        return {"knots": self.basis.knots, "degree": self.basis.degree,
+                "drift_local_area": np.array(self.projection.local_drift)
+                if self.y0 is not None else np.zeros(0)}
 
     def fields(self, P, m: int) -> dict:
         """Point fields on the meridian samples of :meth:`meridian` (H, v_n, v_t, tension,

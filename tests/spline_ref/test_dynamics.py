@@ -30,12 +30,13 @@ def direct_fields(basis, P, V):
     return dict(div=div, vn=vn, H=H, zd=zd, dS=2 * np.pi * r * a * w, u=u)
 
 
-@pytest.mark.parametrize("degree,drop", [(3, 1), (4, 1), (5, 1), (5, 2)])
-def test_inextensibility_against_direct_quadrature(degree, drop):
+@pytest.mark.parametrize("degree,drop,coarsen", [(3, 1, 1), (4, 1, 1), (5, 1, 1), (5, 2, 1),
+                                                 (4, 1, 2), (5, 1, 2), (5, 1, 3)])
+def test_inextensibility_against_direct_quadrature(degree, drop, coarsen):
     basis = SplineBasis(9, degree)
     P = wobbly_curve(basis)
     geom = Geometry(basis, P)
-    qb = Dy.pressure_basis(basis, drop)
+    qb = Dy.pressure_basis(basis, drop, coarsen)
     L = Dy.inextensibility(geom, qb)
     rng = np.random.default_rng(1)
     for seed in range(3):
@@ -60,8 +61,14 @@ def test_inextensibility_against_direct_quadrature(degree, drop):
         np.testing.assert_allclose(div_seed, d["div"], rtol=1e-6,
                                    atol=1e-7 * np.abs(d["div"]).max())
     # dilation: div_s v = 2, so L^T P = 2 ∫ q dS
-    ones = qb.interpolate(lambda x: np.ones_like(x))
+    ones = np.ones(qb.n)  # B-splines are a partition of unity
     np.testing.assert_allclose(ones @ L.T @ P, 2 * geom.area, rtol=1e-12)
+    # the coarse space is nested in the fine one: its functions are exactly reproduced
+    x = np.linspace(0.0, 1.0, 37)[:-1]
+    from scipy.interpolate import BSpline
+
+    np.testing.assert_allclose(qb.evaluate(x, 0)[0],
+                               BSpline(qb.knots, np.eye(qb.n), qb.degree)(x), atol=1e-13)
 
 
 def test_rates_of_global_quantities():
@@ -254,3 +261,19 @@ def test_sphere_rate_asymptotic_order(dissipation, degree):
     e = [max(Dy.modes(dissipation, elements=m, degree=degree)["relative_error"].values())
          for m in (32, 64)]
     assert np.log2(e[0] / e[1]) > 2 * (degree - 1) - 0.3
+
+
+def test_modes_with_scene_material_in_si():
+    """--scene: the scene's SI constants; membrane + L2 rates in 1/s against the formula with
+    kappa, mu, mu_hat, R0 of the scene (seed Table 4.1 values in oblate-membrane)."""
+    from vesicle_common.scenes import load
+
+    sc = load("oblate-membrane")
+    m = sc.material
+    d = Dy.modes(["membrane", "l2"], lmax=5, elements=24, degree=5, scene="oblate-membrane")
+    for l in range(2, 6):
+        K = (l - 1) * (l + 2) * m.kappa * l * (l + 1)
+        D = (m.l2_friction * m.radius**4
+             + 4 * m.membrane_viscosity * m.radius**2 * (l - 1) * (l + 2) / (l * (l + 1)))
+        assert abs(d["rates_si"][str(l)] / (K / D) - 1) < 1e-6
+    assert d["time_unit_s"] == sc.viscous_time()

@@ -202,3 +202,26 @@ def test_stomatocyte_under_membrane_viscosity_stalls():
     residual still 0.56 of its initial value; the run reports status "stalled"."""
     s = R.run("stomatocyte-membrane", out=False, quiet=True)
     assert s["status"] == "stalled" and s["stationarity_residual_ratio"] > 0.1
+
+
+def test_membrane_flow_keeps_the_local_area_distribution(tmp_path):
+    """Under local inextensibility with a material mesh the local areas ∫ q_I dS (pressure
+    basis) are invariants: the projection restores them after every step to round-off, and the
+    drift it removed is of the order of the integrator's tolerance."""
+    text = MODE.replace('dissipation = ["l2"]', 'dissipation = ["membrane"]').replace(
+        "until = 3e-3", "until = 1e-2").replace("every = 1e-5", "every = 2e-3")
+    sc = Sc.loads(text)
+    model = R.SplineModel(sc)
+    assert model.local
+    from spline_ref.geometry import Geometry
+
+    space = Dy.pressure_basis(model.basis)
+    c0 = Dy.local_areas(Geometry(model.basis, model.y0), space)
+    s = driver.run(model, sc, out=tmp_path, quiet=True)
+    d = np.load(tmp_path / "trajectory.npz")
+    assert s["status"] == "finished" and d["drift_local_area"].size == s["steps"]
+    assert 0 < d["drift_local_area"].max() < 1e-6
+    for P in d["state"]:
+        c = Dy.local_areas(Geometry(model.basis, P), space)
+        assert np.abs(c - c0).max() < 1e-13 * np.abs(c0).max()
+    assert np.isclose(c0.sum(), 4 * np.pi, rtol=1e-14)
