@@ -7,7 +7,8 @@ degree)``, returning a result with ``to_dict()``; this module only parses flags,
 * 0  converged result printed;
 * 1  the solver ran but did not converge (the result is printed with ``converged: false``);
 * 2  impossible input (a one-line message on stderr, no traceback);
-* 130 interrupted (Ctrl-C; ``vesicle relax`` first writes a checkpoint and the partial outputs).
+* 130 interrupted (Ctrl-C, or SIGTERM during ``vesicle relax``, which first writes a checkpoint
+  and the partial outputs; continue with ``--resume``).
 
 ``vesicle relax`` exits 0 when the run finished, 1 when it stalled or failed (the summary says
 why; the last good state is on disk), 2 on bad input.
@@ -168,12 +169,36 @@ def cmd_relax(args) -> int:
         opts["checkpoint_steps"] = args.checkpoint_steps
     if args.checkpoint_seconds is not None:
         opts["checkpoint_seconds"] = args.checkpoint_seconds
-    with driver.options(**opts):
+    with driver.options(**opts), _term_as_interrupt():
         summary = _call(module.run, dict(scene=args.scene, out=args.out,
                                          quiet=args.quiet or args.json))
     if args.json:
         print(json.dumps(_finite_or_null(summary), default=_json_default, allow_nan=False))
     return 0 if summary.get("status") == "finished" else 1
+
+
+class _term_as_interrupt:
+    """SIGTERM (a batch system's "stop") is handled like Ctrl-C during a run: the driver writes
+    its checkpoint and the partial outputs, and the command exits 130."""
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self.old = None
+        if threading.current_thread() is threading.main_thread():
+            def handler(signum, frame):
+                raise KeyboardInterrupt
+
+            self.old = signal.signal(signal.SIGTERM, handler)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGTERM, self.old)
+        return False
 
 
 def cmd_scenes(args) -> int:

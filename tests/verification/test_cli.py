@@ -93,3 +93,16 @@ def test_relax_by_name_reaches_the_shipped_scene(monkeypatch, capsys):
     monkeypatch.setattr(relaxation, "run", fake_run)
     assert main(["relax", "oblate-l2", "--json"]) == 0
     assert seen["scene"].name == "oblate-l2" and seen["scene"].initial.branch == "oblate"
+
+
+def test_interrupted_relax_exits_130(monkeypatch, capsys):
+    """The driver writes the checkpoint and re-raises KeyboardInterrupt (tests/vesicle_common/
+    test_driver.py); the command turns it into exit status 130 and one line."""
+    from spline_ref import relaxation
+
+    def interrupted(scene, out=None, quiet=False):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(relaxation, "run", interrupted)
+    assert main(["relax", "oblate-l2", "--quiet"]) == 130
+    assert capsys.readouterr().err.strip() == "vesicle: interrupted"
