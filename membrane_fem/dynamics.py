@@ -12,9 +12,15 @@ constraint columns L:
 * global area dS/dx (when the membrane is not locally inextensible, i.e. L2 alone);
 * local inextensibility int q div_s V dS = 0 for every q in the pressure space (membrane
   viscosity or bulk fluid). The constants are in every pressure space offered, so the global area
-  is implied and not added again. Default space: continuous piecewise LINEAR pressure ("P1", one
-  DOF per mesh node) against the C1 cubic velocity; :func:`inf_sup` measures the discrete inf-sup
-  constant (tests/membrane_fem/test_dynamics.py, and the table in its docstring);
+  is implied and not added again. Default space: continuous piecewise QUADRATIC tension
+  ("P2", 2N + 1 DOFs on N elements) against the C1 cubic velocity (4N free DOFs, about 2N of
+  them tangential). In the continuum inextensibility fixes v_t from v_n entirely; P2 removes as
+  many constraints as there are tangential DOFs. With "P1" (N + 1) about N weakly
+  divergence-free tangential motions survive: the discrete energy is nearly invariant under them
+  (reparametrisation), so they relax slowly and were measured to dominate the late energy decay
+  of relaxations (tests/membrane_fem/test_relaxation.py). :func:`inf_sup` measures the discrete
+  inf-sup constant: on the sphere, 8..64 elements, P0 0.829, P1 0.894, P2 0.706, constant to
+  three digits (no collapse; tests/membrane_fem/test_dynamics.py);
 * volume dV/dx (if the scene constrains it);
 * axial translation int zdot dS = 0 when membrane viscosity is the only dissipation (nothing else
   resists a rigid translation along z; the area-weighted centroid then stays put).
@@ -33,18 +39,20 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.linalg as sla
 from numpy.polynomial import legendre
+from threadpoolctl import threadpool_limits
 
 from membrane_fem import dissipation as dis
 from membrane_fem import functionals as fn
 from membrane_fem.assembly import Tabulation
-from membrane_fem.geometry import HermiteCurve, make_nodes
+from membrane_fem.geometry import DEFAULT_INTORDER, HermiteCurve, make_nodes
 
 PRESSURE_SPACES = ("P0", "P1", "P2")
-DEFAULT_PRESSURE = "P1"
+DEFAULT_PRESSURE = "P2"
 #: default elements of :func:`modes`: measured (test_dynamics) to give every rate l = 2..8 to
 #: 1e-6 relative; L2 rates converge like h^6, those with local inextensibility like h^4
 DEFAULT_MODE_ELEMENTS = {"l2": 64, "local": 192}
@@ -242,7 +250,21 @@ def unit_sphere(curve: HermiteCurve) -> np.ndarray:
                                         np.pi * np.cos(np.pi * u), np.pi * np.sin(np.pi * u)))
 
 
+@lru_cache(maxsize=8)
+def _sphere_on_uniform_mesh(elements: int, tol: float) -> np.ndarray:
+    curve = HermiteCurve(make_nodes(elements))
+    return _discrete_sphere(curve, tol)
+
+
 def discrete_sphere(curve: HermiteCurve, tol: float = 1e-10) -> np.ndarray:
+    """The discrete sphere on ``curve`` (cached for uniform meshes; see :func:`_discrete_sphere`)."""
+    if np.array_equal(curve.nodes, make_nodes(curve.elements)) \
+            and curve.intorder == DEFAULT_INTORDER:
+        return _sphere_on_uniform_mesh(curve.elements, tol).copy()
+    return _discrete_sphere(curve, tol)
+
+
+def _discrete_sphere(curve: HermiteCurve, tol: float = 1e-10) -> np.ndarray:
     """The discrete sphere: stationary point of E + sigma S at area 4 pi (Newton from the
     interpolant, node-spacing parametrisation, which vanishes with its gradient at the uniform
     arcs). Measured: the L2 rates from it converge like h^6, from the plain interpolant
@@ -299,6 +321,14 @@ def _normal_legendre(curve, x, vecs, lmax, npts=200):
 
 def modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, scene=None,
           pressure=DEFAULT_PRESSURE) -> dict:
+    """Linearised amplitude rates (see :func:`_modes`); dense LAPACK on one thread (measured
+    7x faster than the default thread pool on this shared 2-core machine)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _modes(dissipation, tension, lmax, elements, degree, scene, pressure)
+
+
+def _modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None, scene=None,
+           pressure=DEFAULT_PRESSURE) -> dict:
     """Linearised amplitude rates of the sphere's axisymmetric modes l = 2..lmax (module doc).
 
     Unit material constants (kappa = R0 = mu_hat = mu = mu_b = 1) unless ``scene`` (a Scene,

@@ -169,7 +169,7 @@ class FemModel:
 
     solver = "fem"
 
-    def __init__(self, sc: Scene, elements: int | None = None):
+    def __init__(self, sc: Scene, elements: int | None = None, pressure: str | None = None):
         if sc.discretization.mesh != "material":
             raise ValueError(f"[discretization] mesh = {sc.discretization.mesh!r} is not "
                              f"implemented by the fem solver (only \"material\")")
@@ -178,7 +178,8 @@ class FemModel:
         self.volume = sc.physics.constrain_volume
         self.curve, x0, self.info = initial_curve(sc, elements)
         self.flow = Flow(dissipation=tuple(sc.physics.dissipation), c0=self.c0,
-                         volume=self.volume, **reduced_viscosities(sc))
+                         volume=self.volume, **reduced_viscosities(sc),
+                         **({} if pressure is None else {"pressure": pressure}))
         self.op = FlowOperator(self.curve, self.flow)
         self.resolution = {"elements": self.curve.elements, "degree": 3,
                            "pressure_space": self.op.pressure.kind if self.op.pressure else None,
@@ -225,11 +226,11 @@ class FemModel:
         return {"nodes": self.curve.nodes, "degree": 3}
 
 
-def run(scene, out=None, quiet=False, elements=None) -> dict:
+def run(scene, out=None, quiet=False, elements=None, pressure=None) -> dict:
     """Relax ``scene`` (a Scene, a TOML path or a shipped scene name) on ``elements`` Hermite
     elements (default: the scene's); write the trajectory and summary to ``out`` (default
     runs/<name>; ``out=False``: nothing); return the summary dict (:mod:`vesicle_common.driver`).
     ValueError for an invalid scene."""
     sc = load(scene)
     with threadpool_limits(limits=1, user_api="blas"):
-        return driver.run(FemModel(sc, elements), sc, out, quiet)
+        return driver.run(FemModel(sc, elements, pressure), sc, out, quiet)

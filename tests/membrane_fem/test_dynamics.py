@@ -38,8 +38,7 @@ def test_flow_energy_identity_and_constraints(prolate, flow):
 
 
 def test_membrane_flow_keeps_the_area_element_and_centroid(prolate):
-    """Local inextensibility (P1 tension): int psi_k div V dS = 0 for every hat psi_k; with
-    membrane viscosity alone the area-weighted centroid does not move."""
+    """With membrane viscosity alone the area-weighted centroid does not move."""
     curve, x = prolate
     op = FlowOperator(curve, Flow(("membrane",), volume=False))
     xdot, _, _ = op.velocity(x)
@@ -62,8 +61,9 @@ def test_inf_sup_constant_does_not_collapse(prolate, kind):
 
 # measured relative errors of the default resolution (64 elements for l2, 192 with local
 # inextensibility), max over l = 2..8: l2 7.3e-7, membrane 6.2e-7, l2+membrane 5.8e-7
-@pytest.mark.parametrize("dissipation", [("l2",), ("membrane",), ("l2", "membrane")])
-@pytest.mark.parametrize("tension", [0.0, 2.0])
+@pytest.mark.parametrize("dissipation, tension", [
+    (("l2",), 0.0), (("l2",), 2.0), (("membrane",), 0.0), (("membrane",), 2.0),
+    pytest.param(("l2", "membrane"), 0.0, marks=pytest.mark.slow), (("l2", "membrane"), 2.0)])
 def test_sphere_rates_match_quasi_spherical_theory(dissipation, tension):
     res = modes(dissipation, tension, lmax=8)
     assert res["solver"] == "fem" and set(res["rates"]) == {str(l) for l in range(2, 9)}
@@ -72,9 +72,9 @@ def test_sphere_rates_match_quasi_spherical_theory(dissipation, tension):
 
 
 def test_rates_converge_h4_with_inextensibility():
-    """Measured: membrane rate errors fall like h^4 (l = 2: 2.0e-6 at 64, 4.1e-7 at 96);
-    the L2 rates like h^6."""
-    e = [modes(("membrane",), 0.0, lmax=4, elements=n)["relative_error"]["2"] for n in (32, 64)]
+    """Measured (P2 tension): membrane rate errors fall like h^4 (l = 2: 1.5e-5 at 16, 9.9e-7
+    at 32, 6.3e-8 at 64); the L2 rates like h^6."""
+    e = [modes(("membrane",), 0.0, lmax=4, elements=n)["relative_error"]["2"] for n in (16, 32)]
     assert 3.5 < np.log2(e[0] / e[1]) < 4.5
     e = [modes(("l2",), 0.0, lmax=4, elements=n)["relative_error"]["4"] for n in (16, 32)]
     assert np.log2(e[0] / e[1]) > 5.0

@@ -12,7 +12,7 @@ name = "fem-mode-{diss}"
 [initial]
 shape = "mode"
 l = 2
-amplitude = 0.01
+amplitude = {amp}
 [material]
 kappa = 1e-19
 membrane_viscosity = 5e-9
@@ -22,7 +22,7 @@ radius = 1e-6
 dissipation = ["{diss}"]
 constrain_volume = false
 [discretization]
-elements = 12
+elements = {n}
 [integrator]
 method = "radau"
 rtol = 1e-8
@@ -33,19 +33,19 @@ every = {every}
 """
 
 
-def _mode_run(diss, until, every):
-    sc = loads(MODE_SCENE.format(diss=diss, until=until, every=every))
+def _mode_run(diss, until, every, amp, n):
+    sc = loads(MODE_SCENE.format(diss=diss, until=until, every=every, amp=amp, n=n))
     s = run(sc, out=False, quiet=True)
-    gamma = modes((diss,), 0.0, lmax=2, elements=12)["rates"]["2"]
+    gamma = modes((diss,), 0.0, lmax=2, elements=n)["rates"]["2"]
     return s, abs(s["relaxation_fit"]["tau_reduced"] * 2.0 * gamma - 1.0)
 
 
 def test_small_l2_mode_decays_at_the_linearised_rate():
-    """e - e_inf ~ exp(-2 gamma_2 t), gamma_2 from membrane_fem.dynamics.modes on the same mesh
-    (sphere + 0.01 P_2, volume free, 12 elements). Measured: tau_E agrees to 7.9e-4 (4.8e-4 at
-    amplitude 0.002: the nonlinearity of the fit window), energy identity 7e-6, area after
-    projection 3e-16."""
-    s, err = _mode_run("l2", 2e-3, 5e-5)
+    """e - e_inf ~ exp(-2 gamma_2 t), gamma_2 from membrane_fem.dynamics.modes on the same
+    number of elements (sphere + 0.01 P_2, volume free, 12 elements). Measured: tau_E agrees to
+    7.9e-4 (4.8e-4 at amplitude 0.002: the nonlinearity of the fit window), energy identity
+    7e-6, area after projection 3e-16."""
+    s, err = _mode_run("l2", 2e-3, 5e-5, 0.01, 12)
     assert s["status"] == "finished"
     assert err < 1e-3
     assert s["energy_identity_error"] < 1e-5
@@ -53,19 +53,20 @@ def test_small_l2_mode_decays_at_the_linearised_rate():
     assert s["final_branch"] == "sphere"
 
 
-@pytest.mark.xfail(strict=True, reason="recorded defect: under membrane viscosity with the "
-                   "material mesh the FEM flow has a slow parasitic relaxation (energy content "
-                   "independent of the mode amplitude: tau_E off by 1.2e-2 at amplitude 0.01, "
-                   "8.8e-2 at 0.002, 12 elements), presumably the weakly divergence-free "
-                   "tangential modes driven by the discrete energy's non-invariance")
 def test_small_membrane_mode_decays_at_the_linearised_rate():
-    s, err = _mode_run("membrane", 3e-2, 1e-3)
+    """The same under membrane viscosity (P2 tension, 16 elements, amplitude 0.002). Measured:
+    tau_E agrees to 1.8e-4 (9.5e-4 at amplitude 0.01), energy identity 2.4e-8. With the P1
+    tension space (N + 1 constraints for ~2N tangential DOFs) the discrete flow has spurious
+    weakly divergence-free tangential modes that relax slowly and dominate the late energy
+    decay: 1.2e-2 at amplitude 0.01 and 8.8e-2 at 0.002 (12 elements); P2 (2N + 1) removes them."""
+    s, err = _mode_run("membrane", 3e-2, 1e-3, 0.002, 16)
     assert s["status"] == "finished" and s["area_error"] < 1e-14
-    assert err < 1e-3
+    assert s["energy_identity_error"] < 1e-6
+    assert err < 3e-4
 
 
 def test_model_interface_and_projection():
-    sc = loads(MODE_SCENE.format(diss="membrane", until=1e-3, every=1e-4))
+    sc = loads(MODE_SCENE.format(diss="membrane", until=1e-3, every=1e-4, amp=0.01, n=12))
     m = FemModel(sc)
     assert m.y0.shape == (m.curve.free.size,) and m.resolution["degree"] == 3
     o = m.observe(m.y0)
@@ -80,7 +81,7 @@ def test_model_interface_and_projection():
 
 
 def test_refuses_the_ale_mesh_option():
-    text = MODE_SCENE.format(diss="l2", until=1e-3, every=1e-4).replace(
+    text = MODE_SCENE.format(diss="l2", until=1e-3, every=1e-4, amp=0.01, n=12).replace(
         "elements = 12", "elements = 12\nmesh = \"normal\"")
     with pytest.raises(ValueError, match="mesh"):
         FemModel(loads(text))
