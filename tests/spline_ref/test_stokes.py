@@ -370,3 +370,41 @@ def test_assembly_times():
         print(f"elements {E:4d}  A + C  {1e3 * t:7.1f} ms")
     ts = dict(rows)
     assert ts[128] > ts[8]
+
+
+# ------------------------------------------------------------------- rates under tension
+def test_bulk_friction_from_lambs_blocks():
+    """The bulk friction of an inextensible sphere mode (u_t = 2 u_n / (l (l + 1)), from
+    div_s v = 0) computed from Lamb's 2x2 blocks equals the closed form that
+    spline_ref.dynamics.reference_rate uses, D_l = mu_b R^3 (2l+1)(2l^2+2l-1)/(l(l+1)), for an
+    orthonormal harmonic: the power of u = u_n P_l e_r + u_t dP_l/dth e_th is
+    R^2 4 pi/(2l+1) (q_n u_n + l(l+1) q_t u_t) with (q_n, q_t) = S_l^-1 (u_n, u_t)."""
+    from spline_ref.dynamics import reference_rate
+
+    R, mu_b = 1.3, 0.7
+    for l in range(2, 12):
+        un = R * np.sqrt((2 * l + 1) / (4 * np.pi))  # h = R u Y_l with udot = 1
+        u = np.array([un, 2 * un / (l * (l + 1))])
+        q = np.linalg.solve(St.sphere_block(l, a=R, mu_b=mu_b), u)
+        power = R**2 * 4 * np.pi / (2 * l + 1) * (q[0] * u[0] + l * (l + 1) * q[1] * u[1])
+        closed = mu_b * R**3 * (2 * l + 1) * (2 * l * l + 2 * l - 1) / (l * (l + 1))
+        assert abs(power / closed - 1) < 1e-13
+        # and so the rate: K_l / D_l
+        K = (l - 1) * (l + 2) * (l * (l + 1) + 2.5 * R**2)
+        assert abs(reference_rate(l, ["stokes"], tension=2.5, R0=R, mu_b=mu_b) * power / K - 1) < 1e-13
+
+
+@pytest.mark.parametrize("tension", [-4.0, 20.0])
+@pytest.mark.parametrize("dissipation", [["stokes"], ["membrane", "stokes"]])
+def test_sphere_rates_under_tension(dissipation, tension):
+    """Linearised rates l = 2..8 at nonzero tension (pressure 2 sigma) against Milner-Safran
+    (bulk alone) and the sum of the frictions (membrane + bulk): measured max relative error at
+    48 quintic elements 1.1e-8 (sigma = -4 ... 20 with stokes), 1.5e-8 with membrane added;
+    32 elements give 4-14e-7."""
+    from spline_ref.dynamics import modes, reference_rate
+
+    d = modes(dissipation, tension=tension, lmax=8, elements=48, degree=5)
+    for l in range(2, 9):
+        ref = reference_rate(l, dissipation, tension)
+        assert abs(d["rates"][str(l)] / ref - 1) < 1e-6, (l, d["rates"][str(l)], ref)
+        assert d["purity"][str(l)] > 1 - 1e-9
