@@ -13,7 +13,8 @@ output time) returns, at u = linspace(0, 1, m) (the samples of ``SplineModel.mer
 * ``tension``: the membrane tension sigma, kappa / R0^2, with the sign of E + sigma S (positive:
   the membrane pulls). Under membrane viscosity or bulk fluid it is the field
   sum_I lambda_I q_I(u) of the local inextensibility multipliers in the pressure space
-  :func:`spline_ref.dynamics.pressure_basis` (q = 1 is the global area rate, so a constant field
+  :func:`spline_ref.dynamics.pressure_basis` (with the flow's ``drop`` and ``coarsen``; its basis
+  is a partition of unity, so q = 1 is the global area rate and a constant field
   sigma is the tension of E + sigma S); under L2 flow it is the single multiplier of the global
   area constraint, the same at every sample. It includes the viscous (dynamic) part: it is the
   multiplier of the flow, not of a static problem; at rest it is the static tension;
@@ -68,7 +69,8 @@ def surface_fields(model, P, m: int) -> dict:
     names = tuple(model.kw.get("dissipation", ()))
     npole = 4
     if "membrane" in names or "stokes" in names:
-        qb = Dy.pressure_basis(basis, model.kw.get("drop", 1))
+        kw = {k: model.kw[k] for k in ("drop", "coarsen") if k in model.kw}
+        qb = Dy.pressure_basis(basis, **kw)
         tension = qb.evaluate(u, 0)[0] @ lam[npole:npole + qb.n]
     else:
         tension = np.full(m, lam[npole])
