@@ -14,9 +14,18 @@ mu_hat' = mu_hat R0^4 / (kappa tau), mu_b' = mu_b R0^3 / (kappa tau).
 Discretisation: cubic Hermite (C1) elements; the scene's ``[discretization] degree`` is the
 SPLINE degree and is ignored here (degree 3 is fixed). ``elements`` defaults to the scene's
 number; the initial equilibrium shapes come from :func:`membrane_fem.statics.equilibrium` on
-that many elements (its mesh, adapted for necked shapes, is kept for the flow). The mesh moves
-with the material (``mesh = "material"``); ``mesh = "normal"`` (the spline solver's ALE option)
-is not implemented here and is refused.
+that many elements (its mesh, adapted for necked shapes, is kept for the flow).
+
+Mesh motion: ``mesh = "material"`` (default) integrates the physical DOF velocity V. ``"normal"``
+(arbitrary Lagrangian-Eulerian, as the scene format defines it): the DOFs move with
+U = argmin (1/2) int ((U - V) . n)^2 dS + (w/2) int (U . t)^2 dS, w = MESH_TANGENTIAL_WEIGHT,
+i.e. with V's normal velocity and (almost) no tangential velocity; the physics (V, W, the
+tension) is that of the current shape. Under membrane viscosity the shape alone is the state
+(uniform incompressible membrane fluid), so the mesh may slide; the energy identity then holds
+to the discretisation's reparametrisation error, not to round-off. With the material mesh and
+the P2 tension the area element of every element is nearly conserved, which locks the node
+distribution of the initial shape into the final one (measured: oblate-membrane at 24 elements
+ends at e = 1 + 4.9e-6 instead of the sphere's 1 + O(1e-10)).
 
 Initial shapes (area normalised to 4 pi, centred so that z(0) + z(1) = 0): ``sphere``;
 ``ellipsoid`` r = sin t, z = -aspect cos t; ``mode`` r(theta) = 1 + amplitude P_l(cos theta) in
@@ -153,6 +162,25 @@ class Projection:
         return x[fr], drift
 
 
+# ------------------------------------------------------------------------------ mesh motion
+#: weight of the tangential mesh velocity against the normal mismatch (mesh = "normal")
+MESH_TANGENTIAL_WEIGHT = 1e-2
+
+
+def mesh_velocity(op, x, V, weight: float = MESH_TANGENTIAL_WEIGHT):
+    """ALE DOF velocity U (ndof,) for the physical velocity V (ndof,): on the free DOFs,
+    (Dn + weight Dt) U = Dn V with Dn = int (n . ) (n . ) dS and Dt = int (t . ) (t . ) dS."""
+    from membrane_fem.dissipation import l2_coefficients
+
+    q = op.curve.jet(x)
+    fr = op.curve.free
+    A = op.tab.matrix(l2_coefficients(q, 1.0, weight))[np.ix_(fr, fr)]
+    Dn = op.tab.matrix(l2_coefficients(q, 1.0, 0.0))[np.ix_(fr, fr)]
+    U = np.zeros_like(V)
+    U[fr] = np.linalg.solve(A, Dn @ V[fr])
+    return U
+
+
 # ------------------------------------------------------------------------------ the model
 def stationarity_residual(curve: HermiteCurve, x, c0: float, volume: bool) -> float:
     """|dE/dx + sigma dS/dx (- p dV/dx)| on the free DOFs, minimised over constant sigma, p."""
@@ -170,9 +198,6 @@ class FemModel:
     solver = "fem"
 
     def __init__(self, sc: Scene, elements: int | None = None, pressure: str | None = None):
-        if sc.discretization.mesh != "material":
-            raise ValueError(f"[discretization] mesh = {sc.discretization.mesh!r} is not "
-                             f"implemented by the fem solver (only \"material\")")
         self.scene = sc
         self.c0 = sc.physics.c0
         self.volume = sc.physics.constrain_volume
@@ -183,7 +208,8 @@ class FemModel:
         self.op = FlowOperator(self.curve, self.flow)
         self.resolution = {"elements": self.curve.elements, "degree": 3,
                            "pressure_space": self.op.pressure.kind if self.op.pressure else None,
-                           "mesh": "material"}
+                           "mesh": sc.discretization.mesh}
+        self.ale = sc.discretization.mesh == "normal"
         self.y0 = None if x0 is None else x0[self.curve.free]
         if x0 is not None:
             self.V_init = fn.volume(self.curve, x0)
@@ -193,7 +219,10 @@ class FemModel:
         return self.curve.full(np.asarray(y, dtype=float))
 
     def velocity(self, y):
-        xdot, _, W = self.op.velocity(self.x(y))
+        x = self.x(y)
+        xdot, _, W = self.op.velocity(x)
+        if self.ale:
+            xdot = mesh_velocity(self.op, x, xdot)
         return xdot[self.curve.free], W
 
     def project(self, y):
