@@ -21,8 +21,9 @@ enforced on the velocity only (its distribution is not projected).
 Mesh motion: ``[discretization] mesh = "material"`` (default) integrates the physical control
 point velocity; ``"normal"`` is an arbitrary Lagrangian-Eulerian option (:func:`mesh_velocity`):
 the control points move with the normal part of the physical velocity only. The membrane fluid
-is incompressible and uniform, so the shape alone is the state and the mesh may slide; the
-energy identity then holds to the discretisation's reparametrisation error, not to round-off.
+is incompressible and uniform, so the shape alone is the state and the mesh may slide. The slip
+is constrained to leave the rates of E, S (and V) those of the physical motion, so the energy
+identity dE/dt = -2 W holds for the mesh motion to the integrator's accuracy.
 """
 from __future__ import annotations
 
@@ -139,22 +140,29 @@ class Projection:
 MESH_TANGENTIAL_WEIGHT = 1e-2
 
 
-def mesh_velocity(basis: SplineBasis, P, V, weight: float = MESH_TANGENTIAL_WEIGHT):
+def mesh_velocity(basis: SplineBasis, P, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None):
     """Arbitrary Lagrangian-Eulerian mesh velocity U (2n,) for the physical velocity V (2n,):
     the pole-regular spline velocity minimising
     (1/2) ∫ ((U - V) . n)^2 dS + (weight / 2) ∫ (U . t)^2 dS,
     i.e. the shape moves with V's normal velocity (to the spline space's accuracy) while the
-    control points do not follow the material tangentially. Solves
-    [[Dn + weight Dt, C^T], [C, 0]] [U, mu] = [Dn V, 0] with C the pole rows."""
+    control points do not follow the material tangentially. ``keep`` (2n, k): gradients g_j of
+    functionals whose rates must be those of the physical motion, g_j . U = g_j . V (the energy,
+    area and volume: then dE/dt = -2 W holds exactly for the mesh motion too, and the slip of
+    the mesh changes neither area nor volume to first order). Solves the KKT system
+    [[Dn + weight Dt, C^T, G], [C, 0, 0], [G^T, 0, 0]] [U, mu, nu] = [Dn V, 0, G^T V],
+    C the pole rows."""
     from .dissipation import l2_normal, l2_tangential
 
     geom = Geometry(basis, P)
     Dn = l2_normal(geom)
     A = Dn + weight * l2_tangential(geom)
     C = pole_rows(basis.n)
-    m = C.shape[0]
-    K = np.block([[A, C.T], [C, np.zeros((m, m))]])
-    sol = np.linalg.solve(K, np.concatenate([Dn @ V, np.zeros(m)]))
+    G = np.zeros((V.size, 0)) if keep is None else np.asarray(keep).reshape(V.size, -1)
+    B = np.concatenate([C.T, G], axis=1)
+    m = B.shape[1]
+    K = np.block([[A, B], [B.T, np.zeros((m, m))]])
+    rhs = np.concatenate([Dn @ V, np.zeros(C.shape[0]), G.T @ V])
+    sol = np.linalg.solve(K, rhs)
     return sol[: V.size]
 
 
@@ -207,7 +215,11 @@ class SplineModel:
     def velocity(self, P):
         Pdot, _, W = Dy.flow_velocity(self.basis, P, **self.kw)
         if self.ale:
-            Pdot = mesh_velocity(self.basis, P, Pdot)
+            g = Geometry(self.basis, P)
+            keep = [self.energy.gradient(g), F.area().gradient(g)]
+            if self.volume or "stokes" in self.kw["dissipation"]:
+                keep.append(F.volume().gradient(g))
+            Pdot = mesh_velocity(self.basis, P, Pdot, keep=np.array(keep).T)
         return Pdot, W
 
     def project(self, P):

@@ -162,6 +162,16 @@ def test_mesh_velocity_keeps_the_normal_velocity():
     assert l2(comp(U, "vn") - comp(V, "vn")) < 1e-2 * l2(comp(V, "vn"))
     assert l2(comp(U, "vt")) < 0.2 * l2(comp(V, "vt"))
     assert np.abs(pole_rows(basis.n) @ U).max() < 1e-12
+    # with the rates of E, S and V kept, the mesh motion dissipates exactly W
+    from spline_ref import functionals as F
+
+    Vp, _, W = Dy.flow_velocity(basis, P, ["membrane"])
+    G = np.array([F.energy().gradient(g), F.area().gradient(g), F.volume().gradient(g)]).T
+    Uk = R.mesh_velocity(basis, P, Vp, keep=G)
+    np.testing.assert_allclose(G.T @ Uk, G.T @ Vp, rtol=1e-10, atol=1e-12 * abs(W))
+    np.testing.assert_allclose(F.energy().gradient(g) @ Uk, -2 * W, rtol=1e-10)
+    assert l2(comp(Uk, "vn") - comp(Vp, "vn")) < 1e-2 * l2(comp(Vp, "vn"))
+    assert np.abs(pole_rows(basis.n) @ Uk).max() < 1e-12
 
 
 # shipped scenes that run to equilibrium, with the branch they end on. Measured (radau,

@@ -5,7 +5,8 @@ nothing written) at ``default`` and ``full``; ``quick`` runs the two cheapest (t
 L2 and under membrane viscosity). For each run the study reports the status, the energy identity
 ``dE/dt = -2 W`` (per output interval, relative; the dissipated energy is integrated as a state
 component), the area and volume errors after projection, the largest drift before projection,
-steps, rejections, the energy decay time and the wall time. The claims are those of the spline
+steps, rejections, the energy decay time, the wall time, and the roughness of the dissipation
+(:func:`roughness`: the evidence that no remeshing or mesh motion puts spikes into W(t)). The claims are those of the spline
 dynamics issue: identity <= 1e-6 and constraint errors <= 1e-10 on every finished run.
 """
 from __future__ import annotations
@@ -39,15 +40,37 @@ KEYS = ("status", "message", "final_energy", "initial_energy", "relaxation_time"
         "energy_identity_error", "energy_identity_error_cumulative", "area_error",
         "volume_error", "max_drift_area", "max_drift_volume", "steps", "rejected", "nfev",
         "njev", "t_end_s", "final_branch", "final_reduced_volume", "method", "elements",
-        "degree", "dissipation")
+        "degree", "dissipation", "mesh")
+
+
+def roughness(W) -> float | None:
+    """Largest |second difference of log W| over the output times (equally spaced): 0 for an
+    exponential, (dt / tau)^2-small for any smooth decay, O(1) at a spike of the dissipation
+    (the seed's reparametrisations gave such spikes)."""
+    import numpy as np
+
+    W = np.asarray(W, dtype=float)[1:]  # the first output is the initial state
+    W = W[W > 0]
+    if W.size < 3:
+        return None
+    return float(np.abs(np.diff(np.log(W), 2)).max())
 
 
 def run_case(case: dict) -> dict:
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+
     from spline_ref.relaxation import run
 
-    s = run(case["scene"], out=False, quiet=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        s = run(case["scene"], out=Path(tmp), quiet=True)
+        traj = Path(tmp) / "trajectory.npz"
+        W = np.load(traj)["W"] if traj.exists() else []
     out = {k: s.get(k) for k in KEYS}
     out["scene"] = case["scene"]
+    out["dissipation_roughness"] = roughness(W)
     out["seconds"] = s.get("seconds")
     return out
 
@@ -67,7 +90,8 @@ def summarise(results, out) -> dict:
              r["degree"], r["status"], _fmt(r["final_energy"], ".10f"),
              _fmt(r["relaxation_time"], ".4e"), _fmt(r["energy_identity_error"]),
              _fmt(r["area_error"]), _fmt(r["volume_error"]), _fmt(r["max_drift_area"]),
-             r["steps"], r["rejected"], _fmt(r["seconds"], ".1f")] for r in results]
+             _fmt(r.get("dissipation_roughness")), r["steps"], r["rejected"],
+             _fmt(r["seconds"], ".1f")] for r in results]
     claims = []
     for r in results:
         fin = r["status"] == "finished"
@@ -87,9 +111,11 @@ def summarise(results, out) -> dict:
             "tables": [{"caption": "Shipped scenes, spline solver (data: scenes.csv)",
                         "columns": ["scene", "dissipation", "method", "elements", "degree",
                                     "status", "final e", "tau_E [s]", "identity", "area err",
-                                    "volume err", "area drift", "steps", "rejected",
-                                    "wall [s]"],
+                                    "volume err", "area drift", "roughness of log W",
+                                    "steps", "rejected", "wall [s]"],
                         "rows": rows}],
             "claims": claims,
-            "markdown": "Each run's plots (energy, dissipation, log(e - e_inf), meridians) are "
+            "markdown": "Roughness of log W: the largest second difference of log W(t) over "
+                        "the output times (a spike of the dissipation would make it O(1)). "
+                        "Each run's plots (energy, dissipation, log(e - e_inf), meridians) are "
                         "written by `vesicle relax NAME --out DIR`."}
