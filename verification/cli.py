@@ -156,8 +156,6 @@ def cmd_relax(args) -> int:
         module = importlib.import_module(modname)
     except ImportError as exc:
         raise UsageError(f"relaxation is not available for {args.solver} ({exc})") from None
-    if args.resume and args.out is None:
-        raise UsageError("--resume needs --out DIR (the folder of the run to continue)")
     for flag, value in (("--checkpoint-steps", args.checkpoint_steps),
                         ("--checkpoint-seconds", args.checkpoint_seconds)):
         if value is not None and not (math.isfinite(value) and value > 0):
@@ -298,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--quiet", action="store_true", help="no progress line")
     x.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     x.add_argument("--resume", action="store_true",
-                   help="continue the run in --out DIR from its checkpoint.npz")
+                   help="continue the run in --out DIR (default runs/NAME) from its checkpoint.npz")
     x.add_argument("--checkpoint-steps", type=int, default=None,
                    help="checkpoint every N accepted steps (default 200)")
     x.add_argument("--checkpoint-seconds", type=float, default=None,

@@ -132,7 +132,8 @@ def test_self_crossing_initial_curve(tmp_path, capsys, monkeypatch):
 @pytest.mark.parametrize("case", ["unknown name", "unreadable", "folder", "not toml",
                                   "resume without checkpoint", "resume without out",
                                   "checkpoint steps", "unknown solver", "render no run"])
-def test_bad_files_and_flags(case, tmp_path, capsys):
+def test_bad_files_and_flags(case, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the default output folder runs/NAME is relative
     good = tmp_path / "good.toml"
     good.write_text(scene_text())
     argv, needle = {
@@ -142,7 +143,8 @@ def test_bad_files_and_flags(case, tmp_path, capsys):
         "not toml": (["relax", str(tmp_path / "x.toml")], "not valid TOML"),
         "resume without checkpoint": (["relax", str(good), "--out", str(tmp_path / "n"),
                                        "--resume"], "no checkpoint"),
-        "resume without out": (["relax", str(good), "--resume"], "--resume needs --out"),
+        "resume without out": (["relax", str(good), "--resume"], "no checkpoint checkpoint.npz"
+                                                                  " in runs/good"),
         "checkpoint steps": (["relax", str(good), "--checkpoint-steps", "0"],
                              "--checkpoint-steps must be positive"),
         "unknown solver": (["relax", str(good), "--solver", "magic"], "--solver must be"),
