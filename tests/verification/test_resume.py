@@ -115,3 +115,26 @@ def test_sigkill_then_resume_ends_identically(method, tmp_path):
     files = every_file_loads(out)
     assert {"summary.json", "trajectory.npz", "surface.pvd", "energy.png"} <= set(files)
     assert not [f for f in os.listdir(out) if f.startswith(".tmp-")]
+
+
+def test_numerical_failure_keeps_the_last_good_state(tmp_path, capsys):
+    """Explicit Euler far beyond its stability limit: the curve crosses the axis at the second
+    output (measured: t = 4e-4 s); vesicle relax exits 1 with the reason, the trajectory and the
+    checkpoint end at the last good output, and every file loads."""
+    from verification.cli import main
+    from vesicle_common import checkpoint
+
+    path = tmp_path / "euler.toml"
+    path.write_text(SCENE.format(method="euler").replace('method = "euler"',
+                                                         'method = "euler"\nstep = 2e-4'))
+    out = tmp_path / "run"
+    code = main(["relax", str(path), "--out", str(out), "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert code == 1 and s["status"] == "failed: curve crosses the axis"
+    assert "last good output" in s["message"]
+    traj = np.load(out / "trajectory.npz")
+    ck = checkpoint.read(out / "checkpoint.npz")
+    assert ck["integrator"]["t"] * s["time_unit_s"] == pytest.approx(traj["times_s"][-1])
+    assert np.all(traj["r"][:, 1:-1] > 0)  # only good shapes were kept
+    assert np.isfinite(s["final_energy"]) and s["outputs"] == len(traj["times_s"]) >= 2
+    every_file_loads(out)
