@@ -141,6 +141,8 @@ def _slope(x, y, lo, hi):
 
     x, y = np.asarray(x), np.asarray(y)
     sel = (x >= lo * (1 - 1e-9)) & (x <= hi * (1 + 1e-9))
+    if sel.sum() < 2:
+        return math.nan, math.nan, int(sel.sum())
     c = np.polyfit(np.log(x[sel]), np.log(y[sel]), 1)
     return float(c[0]), float(c[1]), int(sel.sum())
 
@@ -167,17 +169,20 @@ def summarise(results, out) -> dict:
     s_slo, _, _ = _slope(R0, tau, SEED_RANGE[0] * ELL, 10 * SEED_RANGE[0] * ELL)
     s_shi, _, _ = _slope(R0, tau, SEED_RANGE[1] / 10 * ELL, SEED_RANGE[1] * ELL)
     # crossover: exp(c_lo) R^s_lo = exp(c_hi) R^s_hi
-    Rc = float(np.exp((c_lo - c_hi) / (s_hi - s_lo)))
+    Rc = float(np.exp((c_lo - c_hi) / (s_hi - s_lo))) if s_hi != s_lo else math.nan
     # the same with the exact exponents 2 and 3 fitted by their prefactors alone
-    A = float(np.exp(np.mean(np.log(tau / R0**2)[(x >= LOW_FIT[0]) & (x <= LOW_FIT[1])])))
-    B = float(np.exp(np.mean(np.log(tau / R0**3)[(x >= HIGH_FIT[0]) & (x <= HIGH_FIT[1])])))
+    lo_sel = (x >= LOW_FIT[0] * (1 - 1e-9)) & (x <= LOW_FIT[1] * (1 + 1e-9))
+    hi_sel = (x >= HIGH_FIT[0] * (1 - 1e-9)) & (x <= HIGH_FIT[1] * (1 + 1e-9))
+    A = float(np.exp(np.mean(np.log(tau / R0**2)[lo_sel]))) if lo_sel.any() else math.nan
+    B = float(np.exp(np.mean(np.log(tau / R0**3)[hi_sel]))) if hi_sel.any() else math.nan
     Rc23 = A / B
     res = f"{results[0]['elements']} elements, degree {results[0]['degree']}"
 
     fig, ax = plt.subplots(figsize=(7, 5))
     ax.loglog(R0 * 1e6, tau, "ko", ms=4, label=f"tau_E = 1/(2 gamma_min), linearised ({res})")
-    Rl = np.array([R0.min(), Rc * 3]) if Rc > 0 else R0
-    Rh = np.array([Rc / 3, R0.max()])
+    ok = math.isfinite(Rc) and Rc > 0
+    Rl = np.array([R0.min(), Rc * 3]) if ok else R0[[0, -1]]
+    Rh = np.array([Rc / 3, R0.max()]) if ok else R0[[0, -1]]
     ax.loglog(Rl * 1e6, np.exp(c_lo) * Rl**s_lo, "r--",
               label=f"fit R0 in [{LOW_FIT[0]:g}, {LOW_FIT[1]:g}] l: slope {s_lo:.4f}")
     ax.loglog(Rh * 1e6, np.exp(c_hi) * Rh**s_hi, "b--",
@@ -204,7 +209,8 @@ def summarise(results, out) -> dict:
                   f"is 3 within {SLOPE_TOL}",
          "measured": round(s_hi, 5), "tolerance": SLOPE_TOL, "pass": abs(s_hi - 3) <= SLOPE_TOL},
         {"claim": "crossover radius R_c (the fitted asymptotes cross), in units of l",
-         "measured": round(Rc / ELL, 5), "tolerance": None, "pass": bool(math.isfinite(Rc))},
+         "measured": round(Rc / ELL, 5) if math.isfinite(Rc) else "not fitted",
+         "tolerance": None, "pass": bool(math.isfinite(Rc))},
     ]
     rows = [[f"{r['ratio']:.4g}", f"{r['R0_m'] * 1e6:.4g}", f"{r['tau_E_s']:.5e}",
              f"{r['gamma_reduced']:.6g}", f"{r['share']:.3f}"] for r in results]
