@@ -46,8 +46,8 @@ integrator's accuracy. The projection runs after every accepted step.
 Stopping: ``until`` seconds, or "equilibrium": the relative change of e over one output interval
 falls below ``energy_tol``; a run so stopped whose shape is not stationary
 (:meth:`stationarity_residual` above :data:`STALL_RATIO` of its initial value) is reported as
-"stalled". ``max_steps`` and ``max_wall`` end a run as failed. Output times are hit exactly
-(the step is shortened to land on them).
+"stalled". ``max_steps`` and ``max_wall`` (wall time summed over resumes) end a run as failed.
+Output times are hit exactly (the step is shortened to land on them).
 
 Outputs in ``out`` (default ``runs/<name>``):
 
@@ -56,9 +56,10 @@ Outputs in ``out`` (default ``runs/<name>``):
   projection), ``state`` (k, N) the model's state at the output times, ``r``, ``z`` (k, m) the
   meridians there (reduced), ``step_times_s``, ``step_sizes_s``, ``drift_area``,
   ``drift_volume`` (relative errors before each projection), plus the model's ``arrays()``;
-* ``summary.json`` (also returned): status ("finished", "stalled", or "failed: <reason>"),
-  message, final_energy, relaxation_time (s), energy_identity_error, area_error, volume_error,
-  steps, rejected, nfev, njev, seconds (wall) and more, see :func:`run`;
+* ``summary.json`` (also returned): status ("finished", "stalled", "interrupted" or
+  "failed: <reason>"), message, final_energy, relaxation_time (s), energy_identity_error,
+  area_error, volume_error, steps, rejected, nfev, njev, seconds (wall, summed over resumes),
+  resumed (how many times), surface, checkpoint and more, see :func:`run`;
 * ``energy.png`` (e(t), W(t) log-log, log(e - e_inf) with the fitted line) and ``shapes.png``;
 * ``surface/surface_NNNN.vtu`` + ``surface/surface.pvd`` (times in s): the surface of revolution
   (:mod:`verification.surface`: watertight, outward oriented) at the output times (at most
