@@ -253,12 +253,19 @@ def _section(name, title, level, runner, out_root, verbose):
     return sec
 
 
+def _load() -> str:
+    try:
+        return "{:.1f} {:.1f} {:.1f}".format(*os.getloadavg())
+    except OSError:
+        return "unknown"
+
+
 def header_info(level, wall=None, mode="local cluster") -> dict:
     return {"package": "vesicle-relax", "version": _version(), "git": _git_revision(),
             "python": platform.python_version(), "platform": platform.platform(),
             "machine": platform.machine(), "cpu": _cpu_model(), "cpus": os.cpu_count(),
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-            "level": level, "runner": mode, "wall_seconds": wall,
+            "level": level, "runner": mode, "wall_seconds": wall, "load": _load(),
             "command": "vesicle verify " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 and
                        sys.argv[1] == "verify" else "verification.report.main"}
 
@@ -274,6 +281,7 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
     out_root = pathlib.Path(out)
     out_root.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
+    load_start = _load()
     mode = "serial" if serial else (f"scheduler {scheduler}" if scheduler else
                                     f"local cluster ({sweeps.LOCAL_WORKERS} processes x 1 thread)")
     names = [NAME] + [s for s in studies.STUDIES if studies_only is None or s in studies_only]
@@ -289,6 +297,7 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
                 _print_table(sections[-1]["tables"][0])
     wall = time.perf_counter() - t_start
     head = header_info(level, wall, mode)
+    head["load"] = f"at start {load_start}, at end {head['load']} (1, 5, 15 min averages)"
 
     shot = {"status": "skipped", "message": "screenshot not requested"}
     from verification import screenshot as shotmod
@@ -341,7 +350,8 @@ def _write_summary(path, head, sections, shot, verdict):
     L = ["# Verification report", "",
          f"vesicle-relax {head['version']}, git {head['git']}; {head['platform']}, "
          f"{head['cpus']} CPUs ({head['cpu']}); python {head['python']}; {head['date']}; "
-         f"level {head['level']}, {head['runner']}; wall {head['wall_seconds']:.1f} s.", "",
+         f"level {head['level']}, {head['runner']}; wall {head['wall_seconds']:.1f} s; "
+         f"load average {head['load']}.", "",
          f"**{verdict}**: {sum(c['pass'] for s in sections for c in s['claims'])} of "
          f"{sum(len(s['claims']) for s in sections)} claims pass.", "",
          "| section | status | cases | wall (s) | claims passed |", "|---|---|---|---|---|"]

@@ -43,6 +43,7 @@ def test_local_cluster_equals_serial():
         parallel = sweeps.run_sweep(study, "quick", client=client, progress=False)
         pids = client.run(lambda: __import__("os").getpid())
     assert len(set(pids.values())) == sweeps.LOCAL_WORKERS      # separate processes
+    assert client.status == "closed"
     assert sweeps.same_results(serial, parallel), sweeps.differences(serial, parallel)
 
 
@@ -68,3 +69,11 @@ def test_failing_case_names_the_case():
     study.cases = lambda level: [{"solver": "spline", "dissipation": "l2"}]  # no degree: KeyError
     with pytest.raises(RuntimeError, match="run_case"):
         sweeps.run_sweep(study, "quick", serial=True, progress=False)
+
+
+def test_cluster_closed_on_interrupt():
+    with pytest.raises(KeyboardInterrupt):
+        with sweeps.dask_client(workers=1) as client:
+            raise KeyboardInterrupt
+    assert client.status == "closed"
+    assert client.cluster.status.name == "closed"          # the LocalCluster is shut down too

@@ -24,6 +24,8 @@ SHAPES = (("prolate", 0.8, 0.0), ("oblate", 0.7, 0.0), ("stomatocyte", 0.55, 0.0
 DEGREES = (3, 4, 5)
 #: errors below this are at the reference's accuracy (1e-13) and are not fitted
 ERROR_FLOOR = 1e-11
+#: a work-precision slope is fitted only when the times of a series span this factor
+TIME_SPAN = 3.0
 #: the fitted spline orders must reach the a-priori order 2(p-1) less this slack for the noise of
 #: a three-point fit (measured on the default ladders: 4.06, 6.13, 9.38 prolate, 4.08, 6.29, 8.62
 #: oblate; before the asymptotic range the observed order is higher, not lower)
@@ -129,6 +131,9 @@ def summarise(results, out) -> dict:
         t = [r["seconds"] if r.get("converged") else float("nan") for r in rows]
         s_n, k_n = fitted_order(n, err, ERROR_FLOOR)
         s_t, k_t = fitted_order(t, err, ERROR_FLOOR)
+        tt = np.array(t, float)[np.isfinite(np.array(err, float))]
+        if len(tt) < 2 or np.nanmax(tt) < TIME_SPAN * np.nanmin(tt):
+            s_t = float("nan")    # times too close together (or too noisy) for a slope
         fits[key] = {"order": -s_n, "points": k_n, "time_slope": s_t}
 
     # data behind both figures
@@ -169,7 +174,7 @@ def summarise(results, out) -> dict:
                     tag = f"order {f['order']:.2f}" if math.isfinite(f["order"]) else "no fit"
                 else:
                     tag = (f"error ~ t^{f['time_slope']:.1f}" if math.isfinite(f["time_slope"])
-                           else "no fit")
+                           else f"times span < {TIME_SPAN:g}x: no fit")
                 ax.loglog(x[ok], e[ok], "o-", color=colours[label], ms=4,
                           label=f"{label}: {tag}")
                 if (~ok).any() and kind == "elements":
@@ -187,17 +192,19 @@ def summarise(results, out) -> dict:
             ax.grid(True, which="major", alpha=0.3)
             ax.legend(fontsize=7.5, loc="lower left" if kind == "elements" else "upper right")
         name = "statics_error_elements" if kind == "elements" else "statics_work_precision"
-        fig.suptitle("spline (degree p) and FEM statics against the reference solver"
-                     + ("" if kind == "elements" else ": work-precision"), fontsize=11)
+        fig.suptitle(("e error" if kind == "elements" else "work-precision")
+                     + ": spline (degree p), FEM", fontsize=11)
         fig.tight_layout()
         fig.savefig(out / f"{name}.png", dpi=100)
         plt.close(fig)
         figs.append({"file": f"{name}.png", "data": "statics_convergence.csv", "caption": (
             "e error against the number of elements; the legend gives the fitted order "
             "(least squares, finest three points above the floor)." if kind == "elements" else
-            "Work-precision: e error against the best wall time of one solve (on one sweep "
-            "worker, the other busy); the legend gives the fitted slope of log error against "
-            "log time.")})
+            "Work-precision: e error against the best wall time of up to three solves (on one "
+            "sweep worker, the other busy; other load on the machine shows up here, see the "
+            "load average in the header); the legend gives the fitted slope of log error "
+            "against log time (finest three points; not fitted when the times span less than "
+            f"{TIME_SPAN:g}x).")})
 
     # tables and claims
     rows_t, claims = [], []
