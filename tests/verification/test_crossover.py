@@ -51,12 +51,14 @@ def test_figure_and_data_written(cheap):
 @pytest.mark.parametrize("ratio", [0.1, 1.0, 10.0])
 def test_linearised_time_matches_full_relaxation(ratio):
     """Full nonlinear relaxation of the pear (16 elements, degree 4, radau rtol 1e-8) against
-    the linearised tau_E at the same resolution."""
+    the linearised tau_E at the same resolution, fitted on CHECK_WINDOW (see C.full_run; the
+    shipped pear-membrane-stokes scene, R0 = 0.2 l: 0.5 %, pear-stokes: 1.5 %)."""
     lin = C.run_case({"ratio": ratio, "elements": 16, "degree": 4})
     full = C.full_run(ratio)
     assert full["status"] == "finished", full["message"]
-    rel = abs(full["relaxation_time"] / lin["tau_E_s"] - 1)
-    print(f"R0 = {ratio:g} l: full tau_E = {full['relaxation_time']:.6e} s, linearised "
-          f"{lin['tau_E_s']:.6e} s, relative difference {rel:.3e}")
-    assert rel < 0.05
+    rel = abs(full["tau_E_check_s"] / lin["tau_E_s"] - 1)
+    print(f"R0 = {ratio:g} l: full tau_E = {full['tau_E_check_s']:.6e} s (driver's window "
+          f"{full['relaxation_time']:.6e} s), linearised {lin['tau_E_s']:.6e} s, relative "
+          f"difference {rel:.3e}")
+    assert rel < 0.03
     assert np.isfinite(full["energy_identity_error"])

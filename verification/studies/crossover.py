@@ -114,10 +114,28 @@ def run_case(case: dict) -> dict:
             "pressure": eq["pressure"], "seconds": time.perf_counter() - t0}
 
 
+#: excess-energy window of the cross-check's own fit of a full run (module docstring of
+#: :func:`full_run`)
+CHECK_WINDOW = (1e-4, 1e-2)
+
+
 def full_run(ratio: float, elements: int = 16, degree: int = 4, rtol: float = 1e-8):
     """Summary of the full nonlinear relaxation of the pearled shape (membrane + bulk fluid) at
-    R0 = ratio * l (driver's tau_E in ``relaxation_time``, s), for the cross-check."""
+    R0 = ratio * l, for the cross-check: the driver's tau_E (``relaxation_time``, s; window
+    (e - e_inf)/(e_0 - e_inf) in [1e-6, 1e-2]) and ``tau_E_check_s``, the same fit on
+    :data:`CHECK_WINDOW`. The tail below 1e-4 is slower than the slowest shape mode at 16
+    elements: the spurious tangential modes (module docstring) drift the parametrisation and so
+    move e at its discretisation-error level (the run's final e lies 6e-6 above the statics
+    energy of the prolate at the same resolution); measured on the shipped pear scenes the
+    driver's window gives tau_E 10 % (0.2 l) and 3.6 % (bulk alone) above the linearised value,
+    :data:`CHECK_WINDOW` 0.5 % and 1.5 %."""
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+
     from spline_ref import relaxation
+    from vesicle_common.driver import relaxation_fit
     from vesicle_common.scenes import from_dict
 
     R0 = ratio * ELL
@@ -133,7 +151,12 @@ def full_run(ratio: float, elements: int = 16, degree: int = 4, rtol: float = 1e
                     "integrator": {"method": "radau", "rtol": rtol, "atol": rtol * 1e-3,
                                    "until": "equilibrium", "energy_tol": 1e-9, "max_wall": 1800},
                     "output": {"every": 0.02 * unit * (1 + ratio)}})
-    return relaxation.run(sc, out=False, quiet=True)
+    with tempfile.TemporaryDirectory() as d:
+        summary = relaxation.run(sc, out=Path(d), quiet=True)
+        tr = np.load(Path(d) / "trajectory.npz")
+        fit = relaxation_fit(tr["times_s"], tr["e"], CHECK_WINDOW)
+    summary["tau_E_check_s"] = fit["tau"]
+    return summary
 
 
 def _slope(x, y, lo, hi):
