@@ -27,8 +27,9 @@ every = 0.003
 class Toy:
     """y = (A, B): meridian r = A sin(theta), z = -B cos(theta). ``mode``: "decay" (A, B relax
     to 1 exponentially, A' = 1 - A, B' = 1 - B), "shrink" (A' = -1: r < 0 after t = A0), "nan"
-    / "raise" (as shrink, but the velocity is NaN / raises once A < 0.5). ``interrupt_at``: raise
-    KeyboardInterrupt at that velocity call."""
+    / "raise" (as shrink, but the velocity is NaN / raises once A < 0.5), "fold" (as shrink, but
+    the meridian is a sphere whose north pole sinks by 4 (1 - A), crossing the south cap once
+    A < 0.6). ``interrupt_at``: raise KeyboardInterrupt at that velocity call."""
 
     solver = "toy"
     resolution = {"elements": 0}
@@ -70,6 +71,9 @@ class Toy:
 
     def meridian(self, y, m):
         th = np.linspace(0, np.pi, m)
+        if self.mode == "fold":  # the north pole sinks by 4 (1 - A): through the bottom at A < 0.6
+            dent = 4 * (1 - y[0]) * np.exp(-(((np.pi - th) / (0.25 * np.pi)) ** 2))
+            return np.sin(th), -np.cos(th) - dent
         return y[0] * np.sin(th), -y[1] * np.cos(th)
 
     def arrays(self):
@@ -127,6 +131,14 @@ def test_crossing_the_axis_stops_with_the_last_good_output(tmp_path):
     assert ck["status"] is None and ck["integrator"]["t"] == pytest.approx(0.9)
     assert len(ck["trajectory"]["T"]) == 4 and ck["integrator"]["status"] == "running"
     assert "summary.json" in loads_every_file(tmp_path)
+
+
+def test_curve_crossing_itself_stops_the_run(tmp_path):
+    s = driver.run(Toy("fold", y0=(1.0, 1.0)), scene(), tmp_path, quiet=True)
+    assert s["status"] == "failed: curve crosses itself"
+    d = np.load(tmp_path / "trajectory.npz")
+    assert np.allclose(d["times_s"], [0, 0.003])  # A = 0.7 passes; A = 0.4 crosses itself
+    assert checkpoint.read(tmp_path / "checkpoint.npz")["integrator"]["t"] == pytest.approx(0.3)
 
 
 @pytest.mark.parametrize("mode,status", [("nan", "failed: step-size collapse"),
