@@ -44,7 +44,7 @@ def test_good_curves_pass():
     ("open south", "open: its south pole"),
     ("open north", "open: its north pole"),
     ("nan", "non-finite"),
-    ("figure eight", "crosses itself"),
+    ("poles meet", "crosses itself"),
     ("too short", "at least 3"),
 ])
 def test_bad_curves_are_named(case, needle):
@@ -62,7 +62,7 @@ def test_bad_curves_are_named(case, needle):
         r[-1] = 0.1
     elif case == "nan":
         z[50] = np.nan
-    elif case == "figure eight":  # z goes up, down and up again: the meridian loops
+    elif case == "poles meet":  # z(0) = z(1): the two poles are the same point
         r, z = np.sin(np.pi * S), 0.5 * np.sin(3 * np.pi * S)
         r[[0, -1]] = 0.0
     elif case == "too short":
