@@ -210,6 +210,7 @@ class FemModel:
                            "pressure_space": self.op.pressure.kind if self.op.pressure else None,
                            "mesh": sc.discretization.mesh}
         self.ale = sc.discretization.mesh == "normal"
+        self.mesh_weight = MESH_TANGENTIAL_WEIGHT
         self.y0 = None if x0 is None else x0[self.curve.free]
         if x0 is not None:
             self.V_init = fn.volume(self.curve, x0)
@@ -222,7 +223,7 @@ class FemModel:
         x = self.x(y)
         xdot, _, W = self.op.velocity(x)
         if self.ale:
-            xdot = mesh_velocity(self.op, x, xdot)
+            xdot = mesh_velocity(self.op, x, xdot, self.mesh_weight)
         return xdot[self.curve.free], W
 
     def project(self, y):

@@ -54,10 +54,13 @@ def cases(level: str) -> list[dict]:
             out.append({"kind": "rates", "dissipation": list(d), "tension": s})
     scenes = QUICK_SCENES if level == "quick" else tuple(_shipped())
     for name in scenes:
-        out.append({"kind": "scene", "scene": name, "fem_elements": None})
+        out.append({"kind": "scene", "scene": name, "fem_elements": None, "fem_pressure": None})
     if level == "full":
         for name in _shipped():
-            out.append({"kind": "scene", "scene": name, "fem_elements": 48})
+            out.append({"kind": "scene", "scene": name, "fem_elements": 48, "fem_pressure": None})
+            if "membrane" in name:
+                out.append({"kind": "scene", "scene": name, "fem_elements": None,
+                            "fem_pressure": "P1"})
     return out
 
 
@@ -138,7 +141,7 @@ def _rates_case(case):
 def _summary_keys(s):
     keys = ("status", "relaxation_time", "final_energy", "energy_identity_error", "area_error",
             "volume_error", "steps", "rejected", "elements", "degree", "final_branch",
-            "t_end_s", "message")
+            "t_end_s", "message", "pressure_space", "stationarity_residual_ratio")
     return {k: s.get(k) for k in keys}
 
 
@@ -151,7 +154,8 @@ def _scene_case(case):
         t0 = time.perf_counter()
         ss = spline_run(name, out=Path(tmp) / "spline", quiet=True)
         t1 = time.perf_counter()
-        fs = fem_run(name, out=Path(tmp) / "fem", quiet=True, elements=case["fem_elements"])
+        fs = fem_run(name, out=Path(tmp) / "fem", quiet=True, elements=case["fem_elements"],
+                     pressure=case.get("fem_pressure"))
         t2 = time.perf_counter()
         out = {**case, "spline": _summary_keys(ss), "fem": _summary_keys(fs),
                "seconds": {"spline": t1 - t0, "fem": t2 - t1}}
@@ -234,7 +238,9 @@ def summarise(results: list[dict], out: Path) -> dict:
     rows = []
     for r in scenes:
         s, f = r["spline"], r["fem"]
-        rows.append([r["scene"], f"{s['elements']}/p{s['degree']}", f["elements"],
+        rows.append([r["scene"], f"{s['elements']}/p{s['degree']}",
+                     f"{f['elements']}" + (f" {f['pressure_space']}" if f.get("pressure_space")
+                                           else ""),
                      s["status"], f["status"], _fmt(s["relaxation_time"]),
                      _fmt(f["relaxation_time"]), _fmt(r.get("tau_difference")),
                      _fmt(s["final_energy"], "{:.10f}"), _fmt(f["final_energy"], "{:.10f}"),
@@ -278,8 +284,11 @@ def summarise(results: list[dict], out: Path) -> dict:
     figures.append({"file": "crosscode_distance.png", "data": "crosscode_distance.json",
                     "caption": "Symmetric Hausdorff distance between the spline and FEM meridians "
                                "at matched output times (R0 units)"})
-    md = ("FEM: cubic Hermite elements (the scene's degree is the spline's and is ignored), P1 "
-          "tension for local inextensibility; the bulk fluid (stokes) is not built in "
+    md = ("FEM: cubic Hermite elements (the scene's degree is the spline's and is ignored), P2 "
+          "tension for local inextensibility by default (P1 where the table says so; P1 leaves "
+          "slowly relaxing spurious tangential modes, P2 with the material mesh locks the node "
+          "distribution and stalls the large deformations of the pears); the bulk fluid "
+          "(stokes) is not built in "
           "membrane_fem, so the stokes rows and any stokes scene compare nothing. Differences in "
           "tau_E and e are dominated by each solver's discretisation error at the scenes' "
           "resolution and by the energy_tol stopping rule (e is still ~1e-8 above its limit "
