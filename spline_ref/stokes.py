@@ -591,6 +591,15 @@ def bulk_damping(layer: SingleLayer, P=None, curve=None, mu_b: float = 1.0, defl
     finite dissipation ~ (dV/dt)^2 / c to volume changes; so the flow must keep the discrete
     volume constraint b . Pdot = 0. ``deflation = 0`` gives the plain (ill-conditioned) M A^-1 M^T.
     ``return_parts`` also returns (A_c, C).
+
+    Conditioning (measured on the stomatocyte v = 0.55, 24 quintic elements): the radial traction
+    functions at the poles, N_0 e_r and N_{n-1} e_r, live where r ~ 0 and have diagonal entries
+    ~6e-8 of the largest (0.19); the smallest eigenvalue of A_c is ~2e-9 of the largest. The
+    Cholesky factorisation fails (LinAlgError) if an iterate moves far enough from the admissible
+    curves to make one of them non-positive; it was seen once, in a Newton stage of a strongly
+    quenched stomatocyte (c0 0 -> 1) at t = 1.34 mu_b R0^3 / kappa. A remedy not applied here:
+    drop the two pole radial traction functions (a regular axisymmetric traction has q_r = 0 on
+    the axis).
     """
     from scipy.linalg import cho_factor, cho_solve
 
