@@ -16,16 +16,16 @@ SPLINE degree and is ignored here (degree 3 is fixed). ``elements`` defaults to 
 number; the initial equilibrium shapes come from :func:`membrane_fem.statics.equilibrium` on
 that many elements (its mesh, adapted for necked shapes, is kept for the flow).
 
-Mesh motion: ``mesh = "material"`` (default) integrates the physical DOF velocity V. ``"normal"``
-(arbitrary Lagrangian-Eulerian, as the scene format defines it): the DOFs move with
-U = argmin (1/2) int ((U - V) . n)^2 dS + (w/2) int (U . t)^2 dS, w = MESH_TANGENTIAL_WEIGHT,
-i.e. with V's normal velocity and (almost) no tangential velocity; the physics (V, W, the
-tension) is that of the current shape. Under membrane viscosity the shape alone is the state
-(uniform incompressible membrane fluid), so the mesh may slide; the energy identity then holds
-to the discretisation's reparametrisation error, not to round-off. With the material mesh and
-the P2 tension the area element of every element is nearly conserved, which locks the node
-distribution of the initial shape into the final one (measured: oblate-membrane at 24 elements
-ends at e = 1 + 4.9e-6 instead of the sphere's 1 + O(1e-10)).
+Mesh motion: ``mesh = "material"`` only: the DOFs move with the physical velocity. With the P2
+tension the area element of every element is then nearly conserved, which locks the node
+distribution of the initial shape into the final one (measured at 24 elements: oblate-membrane
+ends at e = 1 + 4.9e-6 instead of the discrete sphere's 1 + O(1e-10); pear-membrane and
+pear-membrane-free stall 2.6e-5 and 3.8e-5 above the spline's final energy). ``mesh =
+"normal"`` (ALE, :func:`mesh_velocity`: DOFs move with V's normal velocity and a small
+tangential one) was tried and is refused: measured on oblate-membrane it stalls at
+e = 1 + 1.9e-5 (weight 1e-2) and 1 + 5.5e-5 (weight 1e-5) with energy identity errors 0.16 and
+0.25 (no Hermite field has exactly V's normal velocity and no tangential part, so the shape
+drifts from the physical one).
 
 Initial shapes (area normalised to 4 pi, centred so that z(0) + z(1) = 0): ``sphere``;
 ``ellipsoid`` r = sin t, z = -aspect cos t; ``mode`` r(theta) = 1 + amplitude P_l(cos theta) in
@@ -198,6 +198,10 @@ class FemModel:
     solver = "fem"
 
     def __init__(self, sc: Scene, elements: int | None = None, pressure: str | None = None):
+        if sc.discretization.mesh != "material":
+            raise ValueError(f"[discretization] mesh = {sc.discretization.mesh!r} is not "
+                             f"supported by the fem solver (only \"material\"; see "
+                             f"membrane_fem.relaxation)")
         self.scene = sc
         self.c0 = sc.physics.c0
         self.volume = sc.physics.constrain_volume

@@ -80,21 +80,8 @@ def test_model_interface_and_projection():
     assert ydot.shape == m.y0.shape and W == pytest.approx(o["W"], rel=1e-12)
 
 
-def test_ale_mesh_moves_with_the_normal_velocity():
-    """mesh = "normal": the DOF velocity has the physical normal velocity (to the Hermite
-    space's accuracy) and a small tangential part; W is the physical one."""
-    text = MODE_SCENE.format(diss="membrane", until=1e-3, every=1e-4, amp=0.05, n=12)
-    m = FemModel(loads(text))
-    ma = FemModel(loads(text.replace("elements = 12", "elements = 12\nmesh = \"normal\"")))
-    V, W = m.velocity(m.y0)
-    U, Wa = ma.velocity(ma.y0)
-    assert Wa == W
-    from membrane_fem.dissipation import l2_coefficients
-
-    q = m.curve.jet(m.curve.full(m.y0))
-    fr = m.curve.free
-    Dn = m.op.tab.matrix(l2_coefficients(q, 1.0, 0.0))[np.ix_(fr, fr)]
-    Dt = m.op.tab.matrix(l2_coefficients(q, 0.0, 1.0))[np.ix_(fr, fr)]
-    mismatch = (U - V) @ Dn @ (U - V)
-    assert mismatch < 1e-2 * V @ Dn @ V
-    assert U @ Dt @ U < V @ Dt @ V
+def test_refuses_the_ale_mesh_option():
+    text = MODE_SCENE.format(diss="l2", until=1e-3, every=1e-4, amp=0.01, n=12).replace(
+        "elements = 12", "elements = 12\nmesh = \"normal\"")
+    with pytest.raises(ValueError, match="mesh"):
+        FemModel(loads(text))
