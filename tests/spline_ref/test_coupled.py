@@ -92,8 +92,9 @@ def _short_run(method, rtol, atol, until=0.3):
 
 
 def test_short_coupled_run_keeps_the_energy_identity():
-    """8 elements, radau rtol 1e-8: measured 2.6e-7 per output interval; bdf2 at rtol 1e-6
-    misses 1e-6 by far (measured 3e-2 per interval, 3e-4 cumulative)."""
+    """8 elements, until 0.3 mu_b R0^3 / kappa: radau rtol 1e-8 measured 2.8e-9 per output
+    interval (3.2e-11 cumulative); bdf2 at rtol 1e-6 misses 1e-6 by far (1.5e-2 per interval,
+    3.9e-4 cumulative)."""
     s = _short_run("radau", 1e-8, 1e-11)
     assert s["status"] == "finished"
     assert s["energy_identity_error"] < 1e-6
