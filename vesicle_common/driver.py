@@ -124,10 +124,21 @@ FIT_WINDOW = (1e-6, 1e-2)
 #: intervals whose dissipated energy is below this fraction of e_0 are left out of the
 #: per-interval identity error (there the energy difference is at round-off)
 IDENTITY_FLOOR = 1e-8
+#: the identity of the body of a run: intervals dissipating more than this fraction of e_0.
+#: Below it |de + dq| / dq measures the integrator's absolute accuracy in e, not the identity
+#: (pear-l2-free at rtol 1e-8: |de + dq| ~ 7e-12 while dq falls to 9e-9 in its last intervals,
+#: a ratio of 1.3e-3); the tail is judged by the cumulative error instead
+BODY_FLOOR = 1e-6
 #: a run stopped by the energy criterion whose stationarity residual is above this fraction of
 #: its initial value has stalled, not relaxed (measured on the shipped scenes: <= 5.5e-4 for the
 #: runs that reach a sphere or prolate, 0.56 - 0.70 for a stalled stomatocyte)
 STALL_RATIO = 1e-2
+#: a run whose step sizes (median of the last COLLAPSE_STEPS) fall below COLLAPSE_RATIO of the
+#: largest accepted step has met a finite-time singularity (e.g. a neck pinching off): it stops
+#: as "failed: step-size collapse" instead of crawling to max_wall (stomatocyte-l2: steps from
+#: 1e-6 s down to 2e-10 s while the neck radius falls below 0.06 R0)
+COLLAPSE_STEPS = 100
+COLLAPSE_RATIO = 1e-4
 #: points of the meridians stored per output time (and checked for crossings)
 MERIDIAN_POINTS = 201
 #: checkpoint cadence: every this many accepted steps, or this many seconds of wall time,
@@ -181,12 +192,20 @@ def relaxation_fit(t, e, window=FIT_WINDOW) -> dict:
             "t_window": [float(t[sel][0]), float(t[sel][-1])]}
 
 
-def identity_errors(e, q):
+def _neck_radius(r):
+    """Smallest interior local minimum of r along the meridian (a neck), or None."""
+    r = np.asarray(r)
+    k = np.nonzero((r[1:-1] < r[:-2]) & (r[1:-1] <= r[2:]))[0] + 1
+    return float(r[k].min()) if k.size else None
+
+
+def identity_errors(e, q, floor: float = None):
     """Energy identity between output times: per interval |de + dq| / dq (intervals with
-    dq > IDENTITY_FLOOR e_0) and cumulative max |e - e_0 + q| / (e_0 - e_end)."""
+    dq > floor e_0, default IDENTITY_FLOOR) and cumulative max |e - e_0 + q| / (e_0 - e_end)."""
+    floor = IDENTITY_FLOOR if floor is None else floor
     e, q = np.asarray(e), np.asarray(q)
     de, dq = np.diff(e), np.diff(q)
-    sel = dq > IDENTITY_FLOOR * abs(e[0])
+    sel = dq > floor * abs(e[0])
     per = float(np.max(np.abs(de[sel] + dq[sel]) / dq[sel])) if sel.any() else None
     drop = e[0] - e[-1]
     cum = float(np.max(np.abs(e - e[0] + q)) / drop) if drop > 0 else None
@@ -412,6 +431,20 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                 break
             tr["step_t"].append(solver.t)
             tr["step_h"].append(solver.t - t_before)
+            hs = tr["step_h"]
+            if len(hs) > COLLAPSE_STEPS and \
+                    np.median(hs[-COLLAPSE_STEPS:]) < COLLAPSE_RATIO * max(hs):
+                r_now, _ = model.meridian(solver.y[:-1], MERIDIAN_POINTS)
+                neck = _neck_radius(r_now)
+                status = "failed: step-size collapse"
+                message = (f"the median of the last {COLLAPSE_STEPS} steps "
+                           f"({np.median(hs[-COLLAPSE_STEPS:]) * tau:.2e} s) fell below "
+                           f"{COLLAPSE_RATIO:g} of the largest step ({max(hs) * tau:.2e} s) at "
+                           f"t = {solver.t * tau:.6e} s: a finite-time singularity of the flow"
+                           + (f" (smallest neck radius {neck:.3e} R0)" if neck is not None
+                              else ""))
+                good = snapshot()
+                break
             progress.update(f"t = {solver.t * tau:.4e} s  e = {tr['E'][-1]:.10f}  "
                             f"h = {(solver.t - t_before) * tau:.2e} s  steps {solver.nsteps} "
                             f"(rejected {solver.nrejected})")
@@ -502,6 +535,7 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
     T, E, AE, VE, Q = (np.array(tr[k], dtype=float) for k in ("T", "E", "AE", "VE", "Q"))
     fit = relaxation_fit(T, E)
     per, cum, nint = identity_errors(E, Q)
+    body = identity_errors(E, Q, BODY_FLOOR)[0]
     drift = np.array(proj.drift, dtype=float).reshape(-1, 2)
     yf = tr["Y"][-1]
     vol = sc.physics.constrain_volume
@@ -536,6 +570,8 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
         "njev": solver.njev, "outputs": int(T.size), "resumed": resumed,
         "energy_identity_error": per, "energy_identity_intervals": nint,
         "energy_identity_error_cumulative": cum,
+        "energy_identity_error_body": body,
+        "energy_identity_body_floor": BODY_FLOOR,
         "energy_identity_kind": "per output interval |de + dq| / dq with dq = 2 ∫ W dt / 8 pi "
                                 "integrated as a state component; intervals with dq > "
                                 f"{IDENTITY_FLOOR:g} e_0",

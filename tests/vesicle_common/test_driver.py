@@ -29,7 +29,7 @@ class Toy:
     to 1 exponentially, A' = 1 - A, B' = 1 - B), "shrink" (A' = -1: r < 0 after t = A0), "nan"
     / "raise" (as shrink, but the velocity is NaN / raises once A < 0.5), "fold" (as shrink, but
     the meridian is a sphere whose north pole sinks by 4 (1 - A), crossing the south cap once
-    A < 0.6). ``interrupt_at``: raise KeyboardInterrupt at that velocity call."""
+    A < 0.6), "blowup" (B' = B^2: a finite-time singularity at t = 1/B0). ``interrupt_at``: raise KeyboardInterrupt at that velocity call."""
 
     solver = "toy"
     resolution = {"elements": 0}
@@ -46,6 +46,8 @@ class Toy:
         A, B = y
         if self.mode == "decay":
             v = np.array([1 - A, 1 - B])
+        elif self.mode == "blowup":  # B' = B^2 from B = 0.7: infinite at t = 1/0.7 tau
+            v = np.array([0.0, B * B])
         else:
             v = np.array([-1.0, 0.0])
             if A < 0.5 and self.mode == "nan":
@@ -224,3 +226,18 @@ def test_progress_line(tmp_path, capsys, monkeypatch):
     assert "\r" not in "".join(lines)  # stderr is not a terminal here: plain lines
     assert "t = " in lines[0] and " e = " in lines[0] and "h = " in lines[0] and "steps" in lines[0]
     assert lines[-1].startswith("[toy] finished")
+
+
+def test_finite_time_singularity_stops_as_step_size_collapse(tmp_path):
+    """B' = B^2 blows up at t = 1/0.7 tau = 1.43e-2 s: the adaptive steps shrink without bound
+    and the run stops as a step-size collapse soon after, not at max_wall."""
+    sc = Sc.loads(SCENE.format(method="rk45").replace("until = 0.02", "until = 0.05"))
+    s = driver.run(Toy("blowup"), sc, tmp_path, quiet=True)
+    assert s["status"] == "failed: step-size collapse", s["message"]
+    assert "finite-time singularity" in s["message"]
+    import re
+
+    t_stop = float(re.search(r"at t = ([0-9.e+-]+) s", s["message"]).group(1))
+    assert 0.0135 < t_stop <= 1 / 0.7 * 1e-2
+    d = np.load(tmp_path / "trajectory.npz")
+    assert d["times_s"][-1] <= 0.012 + 1e-15  # outputs up to the last good one
