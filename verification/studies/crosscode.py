@@ -244,7 +244,9 @@ def summarise(results: list[dict], out: Path) -> dict:
                      s["status"], f["status"], _fmt(s["relaxation_time"]),
                      _fmt(f["relaxation_time"]), _fmt(r.get("tau_difference")),
                      _fmt(s["final_energy"], "{:.10f}"), _fmt(f["final_energy"], "{:.10f}"),
-                     _fmt(r.get("energy_difference")), _fmt(r.get("max_distance")),
+                     _fmt(r.get("energy_difference")),
+                     _fmt(r["distance"][0] if r.get("distance") else None),
+                     _fmt(r.get("max_distance")),
                      _fmt(r.get("max_distance_aligned")),
                      _fmt(r["seconds"]["spline"], "{:.1f}"), _fmt(r["seconds"]["fem"], "{:.1f}")])
         for key, target, label in (("tau_difference", "tau", "relaxation time (relative)"),
@@ -262,7 +264,8 @@ def summarise(results: list[dict], out: Path) -> dict:
                               "aligned), wall times [s]",
                    "columns": ["scene", "spline el/deg", "fem el", "spline status", "fem status",
                                "spline tau_E", "fem tau_E", "|dtau|/tau", "spline e", "fem e",
-                               "|de|", "distance", "distance (aligned)", "spline s", "fem s"],
+                               "|de|", "distance t=0", "max distance", "max distance (aligned)",
+                               "spline s", "fem s"],
                    "rows": rows})
     data = {r["scene"] + f"@{r['fem']['elements']}": {"times_s": r.get("times_s", []),
                                                        "distance": r.get("distance", [])}
