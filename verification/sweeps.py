@@ -51,7 +51,7 @@ def dask_client(scheduler: str | None = None, serial: bool = False, workers: int
 
     from distributed import Client, LocalCluster
 
-    logging.getLogger("distributed").setLevel(logging.ERROR)
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)  # failures are raised here
     cluster = None
     client = None
     try:
@@ -60,7 +60,7 @@ def dask_client(scheduler: str | None = None, serial: bool = False, workers: int
         else:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                    dashboard_address=":0", host="127.0.0.1",
-                                   silence_logs=logging.ERROR)
+                                   silence_logs=logging.CRITICAL)
             client = Client(cluster)
         yield client
     finally:

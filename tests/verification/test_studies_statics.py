@@ -48,7 +48,7 @@ def test_fem_order_and_agreement_claims(prolate):
 
 def test_figures_and_data_written(prolate):
     _, summary, out = prolate
-    assert len(summary["figures"]) == 2
+    assert len(summary["figures"]) == 3
     for f in summary["figures"]:
         assert (out / f["file"]).stat().st_size > 10_000
         assert (out / f["data"]).read_text().startswith("branch,solver,elements")

@@ -6,7 +6,9 @@ spline solver (``spline_ref.statics``) at degrees 3, 4, 5 and the FEM solver
 stomatocyte v = 0.55 at c0 = 0 (reduced units, e = E / (8 pi kappa)). The errors |e - e_ref| are
 formed in :func:`summarise` from the reference cases of the same run. Wall times are the best of
 up to three solves (repeated while the total stays under 1 s; each solve starts from the solver's
-own initial guess), measured on a worker of the sweep, i.e. with the other worker busy.
+own initial guess), measured on a worker of the sweep, i.e. with the other worker busy, and
+the CPU time of the same solves (one BLAS thread: the wall time of an idle core, robust to other
+load on the machine); both under the key "seconds", which the identity check ignores.
 
 Orders of convergence are least-squares slopes over the finest three converged points whose
 error is above ERROR_FLOOR (the reference's accuracy times 100). The spline solver's e is a
@@ -67,28 +69,30 @@ def _solver(name):
 
 
 def run_case(case: dict) -> dict:
-    """One solve: energy, multipliers, converged, iterations; best wall time under "seconds"."""
+    """One solve: energy, multipliers, converged, iterations; under "seconds" the best wall
+    time and the best CPU time of this process ({"wall": s, "cpu": s})."""
     solve = _solver(case["solver"])
     kwargs = {k: case[k] for k in ("elements", "degree") if k in case}
-    best, total, res = float("inf"), 0.0, None
+    best, best_cpu, total, res = float("inf"), float("inf"), 0.0, None
     out = dict(case)
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             res = solve(case["v"], case["c0"], case["branch"], **kwargs)
         except ValueError as exc:
             out.update(converged=False, message=str(exc).splitlines()[0],
-                       seconds=time.perf_counter() - t0)
+                       seconds={"wall": time.perf_counter() - t0,
+                                "cpu": time.process_time() - c0})
             return out
-        dt = time.perf_counter() - t0
-        best, total = min(best, dt), total + dt
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
+        best, best_cpu, total = min(best, dt), min(best_cpu, dc), total + dt
         if total + dt > 1.0 or case["solver"] == "reference":
             break
     d = res.to_dict()
     out.update(energy=float(d["energy"]), tension=float(d["tension"]),
                pressure=float(d["pressure"]), converged=bool(d["converged"]),
                iterations=int(d.get("iterations") or 0),
-               solver_elements=d.get("elements"), seconds=best)
+               solver_elements=d.get("elements"), seconds={"wall": best, "cpu": best_cpu})
     return out
 
 
@@ -106,6 +110,7 @@ def _series(results):
             continue
         e_ref = ref.get(r["branch"], {}).get("energy")
         row = dict(r)
+        row["wall"], row["cpu"] = r["seconds"]["wall"], r["seconds"]["cpu"]
         row["error"] = (abs(r["energy"] - e_ref) if r.get("converged") and e_ref is not None
                         else float("nan"))
         out.setdefault((r["branch"], _label(r)), []).append(row)
@@ -128,13 +133,15 @@ def summarise(results, out) -> dict:
     for key, rows in series.items():
         n = [r["elements"] for r in rows]
         err = [r["error"] for r in rows]
-        t = [r["seconds"] if r.get("converged") else float("nan") for r in rows]
         s_n, k_n = fitted_order(n, err, ERROR_FLOOR)
-        s_t, k_t = fitted_order(t, err, ERROR_FLOOR)
-        tt = np.array(t, float)[np.isfinite(np.array(err, float))]
-        if len(tt) < 2 or np.nanmax(tt) < TIME_SPAN * np.nanmin(tt):
-            s_t = float("nan")    # times too close together (or too noisy) for a slope
-        fits[key] = {"order": -s_n, "points": k_n, "time_slope": s_t}
+        fits[key] = {"order": -s_n, "points": k_n}
+        for kind in ("wall", "cpu"):
+            t = [r[kind] if r.get("converged") else float("nan") for r in rows]
+            s_t, _ = fitted_order(t, err, ERROR_FLOOR)
+            tt = np.array(t, float)[np.isfinite(np.array(err, float))]
+            if len(tt) < 2 or np.nanmax(tt) < TIME_SPAN * np.nanmin(tt):
+                s_t = float("nan")    # times too close together for a slope
+            fits[key][kind] = s_t
 
     # data behind both figures
     flat = []
@@ -143,7 +150,8 @@ def summarise(results, out) -> dict:
             flat.append({"branch": branch, "solver": label, "elements": r["elements"],
                          "energy": r.get("energy", float("nan")),
                          "e_reference": ref[branch]["energy"], "error": r["error"],
-                         "seconds": r["seconds"], "converged": r.get("converged"),
+                         "wall_seconds": r["wall"], "cpu_seconds": r["cpu"],
+                         "converged": r.get("converged"),
                          "iterations": r.get("iterations", "")})
     write_csv(out / "statics_convergence.csv", flat)
 
@@ -157,7 +165,8 @@ def summarise(results, out) -> dict:
                "fem": "tab:orange"}
     figs = []
     for kind, xlabel in (("elements", "elements N (number of mesh intervals)"),
-                         ("seconds", "wall time of one solve (s)")):
+                         ("wall", "wall time of one solve (s)"),
+                         ("cpu", "CPU time of one solve (s), one BLAS thread")):
         fig, axes = plt.subplots(1, len(branches), figsize=(5.2 * len(branches), 4.6),
                                  squeeze=False)
         for ax, branch in zip(axes[0], branches):
@@ -173,7 +182,7 @@ def summarise(results, out) -> dict:
                 if kind == "elements":
                     tag = f"order {f['order']:.2f}" if math.isfinite(f["order"]) else "no fit"
                 else:
-                    tag = (f"error ~ t^{f['time_slope']:.1f}" if math.isfinite(f["time_slope"])
+                    tag = (f"error ~ t^{f[kind]:.1f}" if math.isfinite(f[kind])
                            else f"times span < {TIME_SPAN:g}x: no fit")
                 ax.loglog(x[ok], e[ok], "o-", color=colours[label], ms=4,
                           label=f"{label}: {tag}")
@@ -186,14 +195,20 @@ def summarise(results, out) -> dict:
                 ax.set_xticks(ticks)
                 ax.set_xticklabels([str(t) for t in ticks], fontsize=8)
                 ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            else:
+                ax.xaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+                ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+                ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
             ax.set_xlabel(xlabel)
             ax.set_ylabel("|e - e_ref| (e = E / 8 pi kappa, dimensionless)")
             ax.set_title(f"{branch} v = {case['v']}, c0 = {case['c0']}", fontsize=10)
             ax.grid(True, which="major", alpha=0.3)
             ax.legend(fontsize=7.5, loc="lower left" if kind == "elements" else "upper right")
-        name = "statics_error_elements" if kind == "elements" else "statics_work_precision"
-        fig.suptitle(("e error" if kind == "elements" else "work-precision")
-                     + ": spline (degree p), FEM", fontsize=11)
+        name = {"elements": "statics_error_elements", "wall": "statics_work_precision",
+                "cpu": "statics_work_precision_cpu"}[kind]
+        fig.suptitle({"elements": "e error", "wall": "work-precision (wall time)",
+                      "cpu": "work-precision (CPU time)"}[kind] + ": spline (degree p), FEM",
+                     fontsize=11)
         fig.tight_layout()
         fig.savefig(out / f"{name}.png", dpi=100)
         plt.close(fig)
@@ -204,7 +219,10 @@ def summarise(results, out) -> dict:
             "sweep worker, the other busy; other load on the machine shows up here, see the "
             "load average in the header); the legend gives the fitted slope of log error "
             "against log time (finest three points; not fitted when the times span less than "
-            f"{TIME_SPAN:g}x).")})
+            f"{TIME_SPAN:g}x)." if kind == "wall" else
+            "Work-precision against the CPU time of the solving process (best of the same "
+            "solves): one BLAS thread, so this is the wall time on an idle core, and it is "
+            "much less sensitive to other load than the wall time.")})
 
     # tables and claims
     rows_t, claims = [], []
@@ -215,14 +233,15 @@ def summarise(results, out) -> dict:
         cheapest = {}
         for tol in (1e-6, 1e-10):
             hit = [r for r in rows if r["error"] < tol]
-            cheapest[tol] = min(hit, key=lambda r: r["seconds"]) if hit else None
+            cheapest[tol] = min(hit, key=lambda r: r["wall"]) if hit else None
         expected = "" if label == "fem" else 2 * (int(label[-1]) - 1)
         rows_t.append([branch, label, f"{f['order']:.2f}" if math.isfinite(f["order"]) else "-",
                        expected, f["points"],
                        finest["elements"] if finest else "-",
                        f"{finest['error']:.2e}" if finest else "-",
-                       f"{finest['seconds']:.3f}" if finest else "-",
-                       *(f"{c['seconds']:.3f} s (N={c['elements']})" if c else "not reached"
+                       f"{finest['wall']:.3f}" if finest else "-",
+                       f"{finest['cpu']:.3f}" if finest else "-",
+                       *(f"{c['wall']:.3f} s (N={c['elements']})" if c else "not reached"
                          for c in cheapest.values())])
         if label != "fem" and branch != "stomatocyte" and math.isfinite(f["order"]):
             p = int(label[-1])
@@ -254,9 +273,11 @@ def summarise(results, out) -> dict:
           "(plotted as gaps; the spline solver does not reach the stomatocyte below 16 elements).")
     return {"figures": figs,
             "tables": [{"caption": "Fitted orders (elements), finest converged resolution, and "
-                                   "the cheapest solve reaching |de| < 1e-6 and < 1e-10",
+                                   "the cheapest solve (wall time) reaching |de| < 1e-6 and "
+                                   "< 1e-10",
                         "columns": ["shape", "solver", "fitted order", "2(p-1)", "points",
-                                    "finest N", "|de| finest", "s finest",
+                                    "finest N", "|de| finest", "wall s finest",
+                                    "CPU s finest",
                                     "cheapest |de|<1e-6", "cheapest |de|<1e-10"],
                         "rows": rows_t}],
             "claims": claims, "markdown": md}
