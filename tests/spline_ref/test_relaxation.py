@@ -210,12 +210,45 @@ def test_shipped_scene_runs_to_equilibrium(name, tmp_path):
 
 
 @pytest.mark.slow
-def test_stomatocyte_under_membrane_viscosity_stalls():
-    """Known failure, recorded as measured: the stomatocyte (v = 0.55, volume released) under
-    membrane viscosity alone stops at e = 1.98381 (from 1.98404) with the stationarity
-    residual still 0.56 of its initial value; the run reports status "stalled"."""
-    s = R.run("stomatocyte-membrane", out=False, quiet=True)
+def test_stomatocyte_under_membrane_viscosity_locks_with_a_material_mesh():
+    """Recorded as measured: with the control points moving with the material, the stomatocyte
+    (v = 0.55, volume released) under membrane viscosity alone creeps to v = 0.564 (24 elements,
+    tension on every second knot) and stops there: the state is stable for the discrete flow
+    (smallest linearised rate +0.33 / tau) while its energy lies 1.0e-4 above the equilibrium at
+    that volume (reference solver) and the released pressure still pushes. The shipped scene
+    uses the ALE mesh, with which the same flow goes on (test below)."""
+    from dataclasses import replace
+
+    sc = Sc.load("stomatocyte-membrane")
+    sc = replace(sc, discretization=replace(sc.discretization, mesh="material"),
+                 output=replace(sc.output, every=2.5e-3))
+    s = R.run(sc, out=False, quiet=True)
     assert s["status"] == "stalled" and s["stationarity_residual_ratio"] > 0.1
+    assert s["final_reduced_volume"] < 0.57
+
+
+@pytest.mark.slow
+def test_stomatocyte_under_l2_flow_meets_a_singularity():
+    """Recorded as measured: under L2 flow the released stomatocyte's neck narrows (0.117 R0 at
+    0.3 ms, 0.060 at 0.8 ms) while W grows 40-fold; the steps fall from 6.8e-6 s to 2e-10 s near
+    t = 0.871 ms and the run stops as a step-size collapse, keeping the last good output."""
+    s = R.run("stomatocyte-l2", out=False, quiet=True)
+    assert s["status"] == "failed: step-size collapse", s["message"]
+    assert "neck radius" in s["message"]
+    assert 8.0e-4 <= s["t_end_s"] < 8.8e-4
+
+
+@pytest.mark.slow
+def test_stomatocyte_under_membrane_viscosity_relaxes_with_the_ale_mesh():
+    """The shipped stomatocyte-membrane (ALE mesh): creeps for ~2 s while the neck widens, snaps
+    through at t ~ 2.3 s and relaxes; the energy identity holds (the mesh slip keeps the rates of
+    E, S and V)."""
+    s = R.run("stomatocyte-membrane", out=False, quiet=True)
+    assert s["status"] == "finished", s["message"]
+    assert s["final_energy"] < 1.8
+    assert s["energy_identity_error_body"] < 1e-6
+    assert s["energy_identity_error_cumulative"] < 1e-6
+    assert s["area_error"] < 1e-10
 
 
 def test_membrane_flow_keeps_the_local_area_distribution(tmp_path):
