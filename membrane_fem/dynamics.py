@@ -6,8 +6,8 @@ The flow (seed ch. 2.2-2.4; PHYSICS.md): find xdot and multipliers lambda with
 
 on the FREE DOFs (pole regularity r = 0, z' = 0 at both poles is built into the DOF layout of
 :class:`membrane_fem.geometry.HermiteCurve`: those four DOFs of x and xdot are zero), with
-D from :mod:`membrane_fem.dissipation` (plus the bulk fluid, :mod:`membrane_fem.stokes`) and the
-constraint columns L:
+D from :mod:`membrane_fem.dissipation` (the bulk fluid, "stokes", is NOT implemented in
+membrane_fem: asking for it raises ValueError) and the constraint columns L:
 
 * global area dS/dx (when the membrane is not locally inextensible, i.e. L2 alone);
 * local inextensibility int q div_s V dS = 0 for every q in the pressure space (membrane
@@ -146,17 +146,14 @@ class FlowOperator:
         self.pressure = PressureSpace(curve, flow.pressure) if flow.local_area else None
         self.stokes = None
         if "stokes" in flow.dissipation:
-            from membrane_fem.stokes import BulkDamping
-
-            self.stokes = BulkDamping(curve, flow.mu_b)
+            raise ValueError("the bulk fluid (stokes) is not implemented in membrane_fem: "
+                             "use the spline solver")
 
     def damping(self, x: np.ndarray, q=None) -> np.ndarray:
         """D (ndof, ndof), dense."""
         q = self.curve.jet(x) if q is None else q
         f = self.flow
         D = self.tab.matrix(dis.coefficients(q, f.dissipation, f.mu_hat, f.mu))
-        if self.stokes is not None:
-            D = D + self.stokes.matrix(x)
         return D
 
     def constraints(self, x: np.ndarray, q=None) -> tuple[np.ndarray, list[str]]:
