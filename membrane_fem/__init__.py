@@ -3,6 +3,9 @@
 Modules: ``element`` (Hermite element in reference coordinates), ``geometry`` (meridian DOFs,
 pole conditions, quantities at quadrature points), ``functionals`` (energy, area, volume,
 parametrisation functionals with exact gradients and Hessians as scikit-fem forms),
-``constraints``, ``statics`` (``equilibrium``: the common solver interface) and ``convergence``
-(the studies behind the slow tests).
+``constraints``, ``statics`` (``equilibrium``: the common solver interface), ``convergence``
+(the studies behind the slow tests), and the dynamics: ``assembly`` (dense vectorised assembly
+on the jet slots), ``dissipation`` (L2 and membrane-viscosity damping), ``dynamics`` (constraints,
+tension space, the KKT flow, ``modes``) and ``relaxation`` (the model the shared driver runs).
+The bulk fluid (stokes) is not implemented here.
 """

@@ -20,7 +20,9 @@ Mesh motion: ``mesh = "material"`` only: the DOFs move with the physical velocit
 tension the area element of every element is then nearly conserved, which locks the node
 distribution of the initial shape into the final one (measured at 24 elements: oblate-membrane
 ends at e = 1 + 4.9e-6 instead of the discrete sphere's 1 + O(1e-10); pear-membrane and
-pear-membrane-free stall 2.6e-5 and 3.8e-5 above the spline's final energy). ``mesh =
+pear-membrane-free stall 2.6e-5 and 3.8e-5 above the spline's final energy; pear-membrane on
+48 elements finishes 2.0e-6 above the reference prolate's e: the locking falls like ~h^4, it
+is a discretisation error). ``mesh =
 "normal"`` (ALE, :func:`mesh_velocity`: DOFs move with V's normal velocity and a small
 tangential one) was tried and is refused: measured on oblate-membrane it stalls at
 e = 1 + 1.9e-5 (weight 1e-2) and 1 + 5.5e-5 (weight 1e-5) with energy identity errors 0.16 and
