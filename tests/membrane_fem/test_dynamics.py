@@ -49,8 +49,8 @@ def test_membrane_flow_keeps_the_area_element_and_centroid(prolate):
 
 @pytest.mark.parametrize("kind", ["P0", "P1", "P2"])
 def test_inf_sup_constant_does_not_collapse(prolate, kind):
-    """Measured beta_h on the sphere (8..64 elements): P0 0.829, P1 0.894, P2 0.706, constant to
-    3 digits; on the prolate v = 0.8 the same within a few percent."""
+    """Measured beta_h on the prolate spheroid v = 0.8, 8/16/32/64 elements: P0 0.871 0.874 0.873
+    0.872, P1 0.875 (all), P2 0.677 0.699 0.705 0.707 (on the sphere: 0.829, 0.894, 0.706)."""
     betas = []
     for n in (8, 16, 32, 64):
         curve = HermiteCurve(make_nodes(n))
