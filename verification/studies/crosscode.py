@@ -1,9 +1,9 @@
 """Cross-code check: the spline and the FEM solvers run the same relaxations and the same modes.
 
 Scene cases: each shipped scene (``vesicle_common/scene_files``) is relaxed by
-``spline_ref.relaxation.run`` and ``membrane_fem.relaxation.run`` (the scene's own resolution for
-the spline; for the FEM the scene's number of elements, or ``fem_elements``), each writing its
-trajectory to a temporary directory. Compared:
+``spline_ref.relaxation.run`` and ``membrane_fem.relaxation.run`` (the scene's own resolution, or
+``spline_elements`` spans of the scene's degree and ``fem_elements`` Hermite elements; "full"
+adds every scene at 48 and 48), each writing its trajectory to a temporary directory. Compared:
 
 * relaxation time: |tau_fem / tau_spline - 1| (both the driver's energy decay time tau_E);
 * final energy: |e_fem - e_spline| (reduced e = E / 8 pi kappa);
@@ -57,7 +57,8 @@ def cases(level: str) -> list[dict]:
         out.append({"kind": "scene", "scene": name, "fem_elements": None, "fem_pressure": None})
     if level == "full":
         for name in _shipped():
-            out.append({"kind": "scene", "scene": name, "fem_elements": 48, "fem_pressure": None})
+            out.append({"kind": "scene", "scene": name, "fem_elements": 48, "fem_pressure": None,
+                        "spline_elements": 48})
             if "membrane" in name:
                 out.append({"kind": "scene", "scene": name, "fem_elements": None,
                             "fem_pressure": "P1"})
@@ -149,12 +150,22 @@ def _scene_case(case):
     from membrane_fem.relaxation import run as fem_run
     from spline_ref.relaxation import run as spline_run
 
+    import dataclasses
+
+    from vesicle_common.scenes import load
+
     name = case["scene"]
+    sc = load(name)
+    if case.get("spline_elements"):
+        sc_spline = dataclasses.replace(sc, discretization=dataclasses.replace(
+            sc.discretization, elements=case["spline_elements"]))
+    else:
+        sc_spline = sc
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        ss = spline_run(name, out=Path(tmp) / "spline", quiet=True)
+        ss = spline_run(sc_spline, out=Path(tmp) / "spline", quiet=True)
         t1 = time.perf_counter()
-        fs = fem_run(name, out=Path(tmp) / "fem", quiet=True, elements=case["fem_elements"],
+        fs = fem_run(sc, out=Path(tmp) / "fem", quiet=True, elements=case["fem_elements"],
                      pressure=case.get("fem_pressure"))
         t2 = time.perf_counter()
         out = {**case, "spline": _summary_keys(ss), "fem": _summary_keys(fs),
