@@ -48,3 +48,18 @@ def test_oblate_l2_both_solvers():
     r = cc.run_case({"kind": "scene", "scene": "oblate-l2", "fem_elements": None})
     assert r["spline"]["status"] == r["fem"]["status"] == "finished"
     assert r["tau_difference"] < 2e-4 and r["energy_difference"] < 3e-8
+
+
+@pytest.mark.slow
+def test_pear_l2_both_solvers_at_48_elements_meet_the_issue_targets():
+    """Measured (48 spline spans of degree 5, 48 Hermite elements): tau_E differs by 2.4e-6,
+    e by 1.2e-9, shape distance at most 7.7e-7 R0 (issue 7 targets: 1e-4, 1e-8, 1e-4 R0); at the
+    scene's 24 / 24 the differences are 4.5e-3, 4.3e-8, 1.5e-4 (each solver's discretisation
+    error: the spline's 24-span pear is 1.5e-4 R0 from the FEM pears at 24 and 48 elements,
+    which agree to 8e-6)."""
+    r = cc.run_case({"kind": "scene", "scene": "pear-l2", "fem_elements": 48,
+                     "spline_elements": 48})
+    assert r["spline"]["status"] == r["fem"]["status"] == "finished"
+    assert r["tau_difference"] < 1e-5
+    assert r["energy_difference"] < 5e-9
+    assert r["max_distance"] < 5e-6
