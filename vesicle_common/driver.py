@@ -134,9 +134,9 @@ BODY_FLOOR = 1e-6
 #: runs that reach a sphere or prolate, 0.56 - 0.70 for a stalled stomatocyte)
 STALL_RATIO = 1e-2
 #: a run whose step sizes (median of the last COLLAPSE_STEPS) fall below COLLAPSE_RATIO of the
-#: largest accepted step has met a finite-time singularity (e.g. a neck pinching off): it stops
-#: as "failed: step-size collapse" instead of crawling to max_wall (stomatocyte-l2: steps from
-#: 1e-6 s down to 2e-10 s while the neck radius falls below 0.06 R0)
+#: largest accepted step has met a finite-time singularity (e.g. a neck or tube pinching): it
+#: stops as "failed: step-size collapse" instead of crawling to max_wall (stomatocyte-l2: steps
+#: from 6.8e-6 s down to 2e-10 s while its invagination thins to a tube of radius < 0.06 R0)
 COLLAPSE_STEPS = 100
 COLLAPSE_RATIO = 1e-4
 #: points of the meridians stored per output time (and checked for crossings)
@@ -193,10 +193,11 @@ def relaxation_fit(t, e, window=FIT_WINDOW) -> dict:
 
 
 def _neck_radius(r):
-    """Smallest interior local minimum of r along the meridian (a neck), or None."""
+    """Smallest r along the meridian away from the pole caps (the inner tenth of the samples at
+    each end left out): a closing neck or a thinning tube, or None for a short record."""
     r = np.asarray(r)
-    k = np.nonzero((r[1:-1] < r[:-2]) & (r[1:-1] <= r[2:]))[0] + 1
-    return float(r[k].min()) if k.size else None
+    k = max(1, r.size // 10)
+    return float(r[k:-k].min()) if r.size > 2 * k else None
 
 
 def identity_errors(e, q, floor: float = None):
@@ -441,8 +442,8 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                            f"({np.median(hs[-COLLAPSE_STEPS:]) * tau:.2e} s) fell below "
                            f"{COLLAPSE_RATIO:g} of the largest step ({max(hs) * tau:.2e} s) at "
                            f"t = {solver.t * tau:.6e} s: a finite-time singularity of the flow"
-                           + (f" (smallest neck radius {neck:.3e} R0)" if neck is not None
-                              else ""))
+                           + (f" (smallest radius away from the poles {neck:.3e} R0)"
+                              if neck is not None else ""))
                 good = snapshot()
                 break
             progress.update(f"t = {solver.t * tau:.4e} s  e = {tr['E'][-1]:.10f}  "
