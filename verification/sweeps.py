@@ -9,9 +9,11 @@ A study (see :mod:`verification.studies`) gives ``cases(level) -> list[dict]`` a
 
 and returns the results in the order of the cases. Every evaluation runs under
 ``threadpool_limits(1, "blas")``: the solvers' dense systems are small, and multithreaded BLAS is
-10-70x slower on them with two processes on two cores. Results are the same whichever way they
+10-70x slower on them with two processes on two cores (and a BLAS with another thread count
+sums in another order: the limit must cover numpy's and scipy's OpenBLAS alike). Results are the same whichever way they
 ran (:func:`same_results` compares two result lists, ignoring every key named ``seconds``, which
-is where studies put wall times).
+is where studies put wall times): every case starts from the same solver state
+(:func:`reset_solver_state`), whatever ran before it in that process.
 
 One cluster serves a whole report: open it with :func:`dask_client` (a context manager that also
 closes it on error or Ctrl-C) and pass the client to :func:`run_sweep`.
@@ -28,11 +30,29 @@ import time
 LOCAL_WORKERS = 2
 
 
+def reset_solver_state() -> None:
+    """Forget the warm starts a solver keeps between calls in this process.
+
+    The reference solver continues each new solve from the nearest point of a cached coarse path
+    (``verification.reference.statics``), so its last digits depend on what this process solved
+    before; a case's result would then depend on which cases ran before it on the same worker.
+    Clearing that state before each case makes every case start from the same state whichever
+    way it runs. (The other solvers' caches hold tables that depend on their key alone.)
+    """
+    ref = sys.modules.get("verification.reference.statics")
+    if ref is not None:
+        ref._solve.cache_clear()
+        ref._PATHS.clear()
+
+
 def evaluate(module_name: str, case: dict) -> dict:
-    """``run_case(case)`` of the study module ``module_name`` with one BLAS thread (dict)."""
+    """``run_case(case)`` of the study module ``module_name`` with one BLAS thread, from a
+    fresh solver state (:func:`reset_solver_state`); a dict."""
+    import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so that the limit covers it)
     from threadpoolctl import threadpool_limits
 
     module = importlib.import_module(module_name)
+    reset_solver_state()
     with threadpool_limits(limits=1, user_api="blas"):
         return module.run_case(case)
 

@@ -77,3 +77,12 @@ def test_cluster_closed_on_interrupt():
             raise KeyboardInterrupt
     assert client.status == "closed"
     assert client.cluster.status.name == "closed"          # the LocalCluster is shut down too
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["statics", "phase", "rates"])
+def test_my_studies_identical_on_cluster_and_serial(name):
+    """Each of these studies at level quick: LocalCluster results equal the serial ones."""
+    serial = sweeps.run_sweep(name, "quick", serial=True, progress=False)
+    parallel = sweeps.run_sweep(name, "quick", progress=False)
+    assert sweeps.same_results(serial, parallel), sweeps.differences(serial, parallel)[:5]
