@@ -227,8 +227,8 @@ def _section(name, title, level, runner, out_root, verbose):
         folder.mkdir(parents=True, exist_ok=True)
         if verbose:
             print(f"== {sec['title']}", file=sys.stderr, flush=True)
+        sec["cases"] = len(module.cases(level))
         results = runner(module)
-        sec["cases"] = len(results)
         sec["results"] = results
         summary = module.summarise(results if name != NAME else
                                    list(zip(module.cases(level), results)), folder)
