@@ -16,6 +16,7 @@ included, reported separately) is the number, and its own |e(t*) - e_ref| / |e_r
 Goal: < 60 s.
 
     python benchmarks/bench_stokes.py [--scene stomatocyte-membrane-stokes] [--skip-relax]
+        [--t-star 1.55 --e-ref 1.9864556246 (reuse a reference run)]
 """
 from __future__ import annotations
 
@@ -55,8 +56,10 @@ def assembly_table(elements=(8, 16, 32, 64), degrees=(4, 5), repeats=7):
     return rows
 
 
-def relaxation_benchmark(name="stomatocyte-membrane-stokes", tol=1e-6):
-    """dict: reference final energy, t*, timed run's wall time and its energy error."""
+def relaxation_benchmark(name="stomatocyte-membrane-stokes", tol=1e-6, t_star=None, e_ref=None):
+    """dict: reference final energy, t*, timed run's wall (and CPU) time and its energy error.
+    ``t_star`` (s) and ``e_ref`` given: the reference run is skipped (values of an earlier
+    reference run)."""
     from spline_ref import relaxation
     from vesicle_common.scenes import load
 
@@ -67,25 +70,28 @@ def relaxation_benchmark(name="stomatocyte-membrane-stokes", tol=1e-6):
     import tempfile
     from pathlib import Path
 
-    with tempfile.TemporaryDirectory() as d:
-        t0 = time.perf_counter()
-        ref = relaxation.run(ref_sc, out=Path(d) / "ref", quiet=True)
-        ref_wall = time.perf_counter() - t0
-        tr = np.load(Path(d) / "ref" / "trajectory.npz")
-        e_ref = float(tr["e"][-1])
-        err = np.abs(tr["e"] - e_ref) / abs(e_ref)
-        k = int(np.argmax(err <= tol))
-        t_star = float(tr["times_s"][k])
+    ref = {"status": "skipped (t_star and e_ref given)", "energy_identity_error": None}
+    ref_wall = None
+    if t_star is None or e_ref is None:
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            ref = relaxation.run(ref_sc, out=Path(d) / "ref", quiet=True)
+            ref_wall = time.perf_counter() - t0
+            tr = np.load(Path(d) / "ref" / "trajectory.npz")
+            e_ref = float(tr["e"][-1])
+            err = np.abs(tr["e"] - e_ref) / abs(e_ref)
+            k = int(np.argmax(err <= tol))
+            t_star = float(tr["times_s"][k])
     timed_sc = dataclasses.replace(sc, integrator=dataclasses.replace(sc.integrator,
                                                                       until=t_star))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     run = relaxation.run(timed_sc, out=False, quiet=True)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     eq_s = run.get("initial", {}).get("equilibrium", {}).get("seconds")
     return {"scene": name, "reference_status": ref["status"], "reference_wall_s": ref_wall,
             "reference_energy_identity": ref["energy_identity_error"], "e_ref": e_ref,
             "t_star_s": t_star, "t_star_reduced": t_star / tau, "timed_status": run["status"],
-            "timed_wall_s": wall, "timed_initial_equilibrium_s": eq_s,
+            "timed_wall_s": wall, "timed_cpu_s": cpu, "timed_initial_equilibrium_s": eq_s,
             "timed_error": abs(run["final_energy"] - e_ref) / abs(e_ref),
             "timed_steps": run["steps"], "timed_nfev": run["nfev"],
             "timed_energy_identity": run["energy_identity_error"]}
@@ -98,6 +104,9 @@ def main(argv=None):
     ap.add_argument("--elements", default="8,16,32,64")
     ap.add_argument("--degrees", default="4,5")
     ap.add_argument("--skip-relax", action="store_true")
+    ap.add_argument("--t-star", type=float, default=None,
+                    help="t* in s from an earlier reference run (skips the reference)")
+    ap.add_argument("--e-ref", type=float, default=None, help="e_ref of that reference run")
     args = ap.parse_args(argv)
     rows = assembly_table(tuple(map(int, args.elements.split(","))),
                           tuple(map(int, args.degrees.split(","))), args.repeats)
@@ -109,7 +118,7 @@ def main(argv=None):
         print(f"{p:6d} {n:8d} {aw:10.2f} {ac:9.2f} {dw:10.2f} {dc:9.2f}")
     if args.skip_relax:
         return 0
-    r = relaxation_benchmark(args.scene)
+    r = relaxation_benchmark(args.scene, t_star=args.t_star, e_ref=args.e_ref)
     print(f"\ncoupled relaxation '{r['scene']}' to |e - e_ref| <= 1e-6 |e_ref| (goal < 60 s)")
     for k, v in r.items():
         print(f"  {k:30s} {v:.6g}" if isinstance(v, float) else f"  {k:30s} {v}")
