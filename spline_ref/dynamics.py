@@ -66,7 +66,7 @@ from .geometry import Geometry
 from .shapes import fit_curve, spheroid
 
 TWO_PI = 2.0 * np.pi
-DEFAULT_ELEMENTS = 40
+DEFAULT_ELEMENTS = 48  # membrane rates to 7e-8 with the coarse tension space (6e-7 at 40)
 DEFAULT_DEGREE = 5
 
 
