@@ -204,6 +204,9 @@ class FemModel:
             raise ValueError(f"[discretization] mesh = {sc.discretization.mesh!r} is not "
                              f"supported by the fem solver (only \"material\"; see "
                              f"membrane_fem.relaxation)")
+        if "stokes" in sc.physics.dissipation:
+            raise ValueError("the bulk fluid (stokes) is not implemented in membrane_fem: "
+                             "use the spline solver")
         self.scene = sc
         self.c0 = sc.physics.c0
         self.volume = sc.physics.constrain_volume

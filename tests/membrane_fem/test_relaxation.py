@@ -85,3 +85,9 @@ def test_refuses_the_ale_mesh_option():
         "elements = 12", "elements = 12\nmesh = \"normal\"")
     with pytest.raises(ValueError, match="mesh"):
         FemModel(loads(text))
+
+
+def test_refuses_the_bulk_fluid():
+    text = MODE_SCENE.format(diss="stokes", until=1e-3, every=1e-4, amp=0.01, n=12)
+    with pytest.raises(ValueError, match="stokes"):
+        FemModel(loads(text.replace("constrain_volume = false", "constrain_volume = true")))

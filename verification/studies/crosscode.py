@@ -161,18 +161,30 @@ def _scene_case(case):
             sc.discretization, elements=case["spline_elements"]))
     else:
         sc_spline = sc
+    sc_fem, note = sc, None
+    if sc.discretization.mesh != "material":
+        # the FEM solver has the material mesh only (membrane_fem.relaxation)
+        sc_fem = dataclasses.replace(sc, discretization=dataclasses.replace(
+            sc.discretization, mesh="material"))
+        note = f"scene mesh {sc.discretization.mesh!r}: the FEM ran with the material mesh"
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         ss = spline_run(sc_spline, out=Path(tmp) / "spline", quiet=True)
         t1 = time.perf_counter()
-        fs = fem_run(sc, out=Path(tmp) / "fem", quiet=True, elements=case["fem_elements"],
-                     pressure=case.get("fem_pressure"))
+        try:
+            fs = fem_run(sc_fem, out=Path(tmp) / "fem", quiet=True,
+                         elements=case["fem_elements"], pressure=case.get("fem_pressure"))
+        except ValueError as exc:  # e.g. stokes: not built in membrane_fem
+            fs = {"status": f"not run: {exc}"}
         t2 = time.perf_counter()
         out = {**case, "spline": _summary_keys(ss), "fem": _summary_keys(fs),
                "seconds": {"spline": t1 - t0, "fem": t2 - t1}}
+        if note:
+            out["note"] = note
         ps, pf = Path(tmp) / "spline" / "trajectory.npz", Path(tmp) / "fem" / "trajectory.npz"
         if not (ps.exists() and pf.exists()):
             out["note"] = "a run wrote no trajectory"
+            out["tau_difference"] = out["energy_difference"] = out["max_distance"] = None
             return out
         a, b = np.load(ps), np.load(pf)
         ts, tf = a["times_s"], b["times_s"]
