@@ -137,8 +137,13 @@ STALL_RATIO = 1e-2
 #: largest accepted step has met a finite-time singularity (e.g. a neck or tube pinching): it
 #: stops as "failed: step-size collapse" instead of crawling to max_wall (stomatocyte-l2: steps
 #: from 6.8e-6 s down to 2e-10 s while its invagination thins to a tube of radius < 0.06 R0)
+#: Both conditions must hold: the steps are also below COLLAPSE_STEP viscous times (a fast but
+#: regular transition shrinks the steps too: the ALE stomatocyte-membrane's snap-through at
+#: t = 2.4 s takes steps of 1e-6 s = 2e-5 tau after steps of 1e-2 s; the L2 stomatocyte's
+#: singularity goes below 7e-8 tau)
 COLLAPSE_STEPS = 100
 COLLAPSE_RATIO = 1e-4
+COLLAPSE_STEP = 1e-6
 #: points of the meridians stored per output time (and checked for crossings)
 MERIDIAN_POINTS = 201
 #: checkpoint cadence: every this many accepted steps, or this many seconds of wall time,
@@ -434,13 +439,15 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
             tr["step_h"].append(solver.t - t_before)
             hs = tr["step_h"]
             if len(hs) > COLLAPSE_STEPS and \
-                    np.median(hs[-COLLAPSE_STEPS:]) < COLLAPSE_RATIO * max(hs):
+                    np.median(hs[-COLLAPSE_STEPS:]) < min(COLLAPSE_RATIO * max(hs),
+                                                          COLLAPSE_STEP):
                 r_now, _ = model.meridian(solver.y[:-1], MERIDIAN_POINTS)
                 neck = _neck_radius(r_now)
                 status = "failed: step-size collapse"
                 message = (f"the median of the last {COLLAPSE_STEPS} steps "
                            f"({np.median(hs[-COLLAPSE_STEPS:]) * tau:.2e} s) fell below "
-                           f"{COLLAPSE_RATIO:g} of the largest step ({max(hs) * tau:.2e} s) at "
+                           f"{COLLAPSE_RATIO:g} of the largest step ({max(hs) * tau:.2e} s) "
+                           f"and below {COLLAPSE_STEP:g} viscous times at "
                            f"t = {solver.t * tau:.6e} s: a finite-time singularity of the flow"
                            + (f" (smallest radius away from the poles {neck:.3e} R0)"
                               if neck is not None else ""))
