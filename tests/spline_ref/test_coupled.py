@@ -38,7 +38,7 @@ def test_energy_identity_and_volume_at_a_state(dissipation):
     """dE/dP . Pdot = -2 W to round-off; the volume rate and the local inextensibility vanish;
     measured |rel| ~ 5e-13."""
     b, P = _curve()
-    Pd, lam, W = Dy.flow_velocity(b, P, dissipation, C0=0.7)
+    Pd, _, W = Dy.flow_velocity(b, P, dissipation, C0=0.7)
     g = Geometry(b, P)
     dE = F.energy(C0=0.7).gradient(g) @ Pd
     assert W > 0

@@ -186,8 +186,8 @@ def summarise(results, out) -> dict:
                                                         "tau_E_reduced", "gamma_reduced",
                                                         "share", "elements", "degree")}
                                       for r in results])
-    s_lo, c_lo, n_lo = _slope(R0, tau, LOW_FIT[0] * ELL, LOW_FIT[1] * ELL)
-    s_hi, c_hi, n_hi = _slope(R0, tau, HIGH_FIT[0] * ELL, HIGH_FIT[1] * ELL)
+    s_lo, c_lo, _ = _slope(R0, tau, LOW_FIT[0] * ELL, LOW_FIT[1] * ELL)
+    s_hi, c_hi, _ = _slope(R0, tau, HIGH_FIT[0] * ELL, HIGH_FIT[1] * ELL)
     # the seed's range: slopes of its lowest and highest decade
     s_slo, _, _ = _slope(R0, tau, SEED_RANGE[0] * ELL, 10 * SEED_RANGE[0] * ELL)
     s_shi, _, _ = _slope(R0, tau, SEED_RANGE[1] / 10 * ELL, SEED_RANGE[1] * ELL)
