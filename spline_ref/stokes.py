@@ -61,7 +61,7 @@ Sphere check (:func:`sphere_block`, from Lamb's solution): on the axisymmetric h
 (P_l e_r, dP_l/dth e_th), l >= 1, S acts as
 ``a / (mu_b (2l-1)(2l+1)(2l+3)) [[2l(l+1), 3l(l+1)], [3, 2l^2+2l+3]]``.
 Cost (this 2-core machine, shared, one BLAS thread, best of 7): A and C at 64 elements
-~18-22 ms for degree 4 and 5, the whole :func:`flow_bulk_damping` ~19-26 ms
+~18-22 ms CPU for degree 4 and 20-28 ms for degree 5, the whole :func:`flow_bulk_damping` ~19-30 ms
 (``benchmarks/bench_stokes.py``). The hot path is :func:`kernel_parts` (about 2e5 kernel
 evaluations at 64 quintic elements); every basis table, the sparse map to the near nodes and the
 scatter indices are cached per :class:`SingleLayer` (one per basis, :func:`single_layer`).
