@@ -1,8 +1,10 @@
 """The shipped scenes relaxed by the spline solver: energy identity, constraint drift, status.
 
-Every scene in ``vesicle_common/scene_files`` is run as shipped (``spline_ref.relaxation.run``,
-nothing written) at ``default`` and ``full``; ``quick`` runs the two cheapest (the oblate under
-L2 and under membrane viscosity). For each run the study reports the status, the energy identity
+Every scene in ``vesicle_common/scene_files`` is run as shipped (``spline_ref.relaxation.run``)
+at ``full``; ``default`` runs the four that take under a minute each (:data:`DEFAULT`) and
+``quick`` the cheapest (:data:`QUICK`). The others take 5 to 30 minutes on this 2-core machine
+(the bulk-fluid scenes, the stomatocytes, pear-l2-free) and are run by ``--full`` and by the slow
+tests. For each run the study reports the status, the energy identity
 ``dE/dt = -2 W`` (per output interval, relative; the dissipated energy is integrated as a state
 component), the area and volume errors after projection, the largest drift before projection,
 steps, rejections, the energy decay time, the wall time, and the largest rise of the
@@ -17,9 +19,8 @@ TITLE = "Shipped relaxations (spline solver): energy identity and constraints"
 
 IDENTITY_TOLERANCE = 1e-6
 CONSTRAINT_TOLERANCE = 1e-10
-QUICK = ("oblate-l2", "oblate-membrane")
-#: kept out of the default run for its cost (run at full)
-SLOW = ()
+QUICK = ("pear-membrane",)
+DEFAULT = ("oblate-l2", "oblate-membrane", "pear-l2", "pear-membrane")
 
 
 def _names():
@@ -33,7 +34,7 @@ def cases(level: str) -> list[dict]:
     if level == "quick":
         names = [n for n in names if n in QUICK]
     elif level == "default":
-        names = [n for n in names if n not in SLOW]
+        names = [n for n in names if n in DEFAULT]
     return [{"scene": n} for n in names]
 
 

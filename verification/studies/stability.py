@@ -40,7 +40,10 @@ _EULER_ELEMENTS = {"quick": (6, 8, 12), "default": (6, 8, 12, 16, 24),
                    "full": (6, 8, 12, 16, 24, 32, 48)}
 COST_METHODS = ("euler", "rk4", "rk23", "rk45", "cash-karp", "dop853", "bdf2", "radau")
 COST_TARGET = 1e-6
-_COST_BUDGET = {"quick": 20.0, "default": 60.0, "full": 300.0}
+_COST_BUDGET = {"quick": 10.0, "default": 30.0, "full": 150.0}
+#: the methods of the cost table per level (every method at full: the explicit ones take their
+#: whole budget, benchmarks/bench_integrators.py prints the full table)
+_COST_METHODS = {"quick": ("bdf2",), "default": ("rk45", "bdf2", "radau"), "full": None}
 #: the fitted power must lie within this of 4 (fourth-order operator)
 POWER_TOLERANCE = 0.3
 
@@ -48,7 +51,7 @@ POWER_TOLERANCE = 0.3
 def cases(level: str) -> list[dict]:
     out = [{"kind": "euler", "dissipation": d, "elements": n, "degree": EULER_DEGREE}
            for d in EULER_DISSIPATIONS for n in _EULER_ELEMENTS[level]]
-    methods = COST_METHODS if level != "quick" else ("rk45", "bdf2", "radau")
+    methods = _COST_METHODS[level] or COST_METHODS
     out += [{"kind": "cost", "method": m, "budget": _COST_BUDGET[level]} for m in methods]
     return out
 

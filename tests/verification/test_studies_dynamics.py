@@ -1,0 +1,53 @@
+"""The lead's studies of the report: the explicit-Euler limit (stability) and the shipped-scene
+checks (scenes), on cheap cases, with the tolerances the report shows."""
+import numpy as np
+import pytest
+
+from verification.studies import scenes, stability
+
+
+@pytest.mark.parametrize("dissipation", ["l2", "membrane"])
+def test_euler_limit_is_the_linear_prediction(dissipation):
+    """At 6 and 8 elements (degree 4) the nonlinear flow is stable at 0.98 and unstable at 1.02
+    of 2 / gamma_max (measured up to 24 elements; at 32 and 48 membrane elements the measured
+    limit lies 3 % and 17 % above the linear one, see the study's docstring)."""
+    r6 = stability.run_case({"kind": "euler", "dissipation": dissipation, "elements": 6,
+                             "degree": 4})
+    r8 = stability.run_case({"kind": "euler", "dissipation": dissipation, "elements": 8,
+                             "degree": 4})
+    for r in (r6, r8):
+        assert abs(r["ratio"] - 1) <= stability.BRACKET + 1e-12
+    # the limit falls steeply with resolution (fourth-order operator; the fit over 16..48
+    # elements gives 4.0 for both flows)
+    assert np.log(r6["h_linear"] / r8["h_linear"]) / np.log(8 / 6) > 3.5
+
+
+def test_identity_and_rise_measures():
+    t = np.linspace(0, 5, 51)
+    e = 1 + np.exp(-t)
+    q = 1 - np.exp(-t)  # the exact dissipated energy: e + q = 2
+    body, cum = scenes.identity(e, q)
+    assert body < 1e-12 and cum < 1e-14  # round-off of the differences
+    q2 = q.copy()
+    q2[10:] += 1e-5  # one interval dissipates 1e-5 too much
+    body2, cum2 = scenes.identity(e, q2)
+    assert body2 > 1e-4 and cum2 > 1e-6
+    W = np.exp(-t)
+    assert scenes.roughness(W) == 0.0
+    W[20] *= 1.5  # a spike
+    assert scenes.roughness(W) == pytest.approx(0.5)
+
+
+def test_summaries_write_their_files(tmp_path):
+    eul = [stability.run_case({"kind": "euler", "dissipation": "l2", "elements": n, "degree": 4})
+           for n in (6, 8)]
+    out = stability.summarise(eul, tmp_path)
+    assert (tmp_path / "euler_limit.png").exists() and (tmp_path / "euler_limit.csv").exists()
+    assert out["figures"] and out["tables"] and out["claims"]
+    fake = [{"scene": "x", "dissipation": ["l2"], "method": "radau", "elements": 8, "degree": 4,
+             "status": "finished", "final_energy": 1.0, "relaxation_time": 1e-3,
+             "identity_body": 1e-8, "identity_cumulative": 1e-9, "energy_identity_error": 1e-7,
+             "area_error": 1e-16, "volume_error": None, "max_drift_area": 1e-12,
+             "dissipation_roughness": 0.0, "steps": 10, "rejected": 0, "seconds": 1.0}]
+    s = scenes.summarise(fake, tmp_path)
+    assert all(c["pass"] for c in s["claims"]) and (tmp_path / "scenes.csv").exists()
