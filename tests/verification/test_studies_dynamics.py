@@ -35,7 +35,7 @@ def test_identity_and_rise_measures():
     W = np.exp(-t)
     assert scenes.roughness(W) == 0.0
     W[20] *= 1.5  # a spike
-    assert scenes.roughness(W) == pytest.approx(0.5)
+    assert scenes.roughness(W) == pytest.approx(1.5 * np.exp(-0.1) - 1)
 
 
 def test_summaries_write_their_files(tmp_path):
