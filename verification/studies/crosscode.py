@@ -34,7 +34,11 @@ NAME = "crosscode"
 TITLE = "Cross-code: spline and FEM solvers on the same relaxations and modes"
 
 TARGETS = {"tau": 1e-4, "energy": 1e-8, "distance": 1e-4, "rates": 1e-6}
-QUICK_SCENES = ("oblate-l2", "pear-l2")
+QUICK_SCENES = ()
+#: the default report compares the scenes that take under a minute or two per solver; the
+#: others (stomatocytes, pear-l2-free, pear-membrane-free; the bulk-fluid scenes, which the FEM
+#: does not run) are compared at --full
+DEFAULT_SCENES = ("oblate-l2", "pear-l2", "oblate-membrane", "pear-membrane")
 RATE_CASES = (("l2",), ("membrane",), ("l2", "membrane"), ("stokes",), ("membrane", "stokes"))
 TENSIONS = (0.0, 2.0)
 SAMPLES = 20001
@@ -52,7 +56,9 @@ def cases(level: str) -> list[dict]:
     for d in RATE_CASES:
         for s in tensions:
             out.append({"kind": "rates", "dissipation": list(d), "tension": s})
-    scenes = QUICK_SCENES if level == "quick" else tuple(_shipped())
+    scenes = {"quick": QUICK_SCENES, "default": DEFAULT_SCENES}.get(level, None)
+    if scenes is None:
+        scenes = tuple(_shipped())
     for name in scenes:
         out.append({"kind": "scene", "scene": name, "fem_elements": None, "fem_pressure": None})
     if level == "full":
