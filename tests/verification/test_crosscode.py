@@ -35,7 +35,7 @@ def test_fem_and_spline_rates_agree(dissipation):
 
 
 def test_cases_and_summary(tmp_path):
-    assert any(c["kind"] == "scene" for c in cc.cases("quick"))
+    assert any(c["kind"] == "scene" for c in cc.cases("default"))
     r = cc.run_case({"kind": "rates", "dissipation": ["stokes"], "tension": 0.0})
     assert r["fem"] is None
     out = cc.summarise([r], tmp_path)
