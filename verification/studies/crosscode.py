@@ -35,10 +35,10 @@ TITLE = "Cross-code: spline and FEM solvers on the same relaxations and modes"
 
 TARGETS = {"tau": 1e-4, "energy": 1e-8, "distance": 1e-4, "rates": 1e-6}
 QUICK_SCENES = ()
-#: the default report compares the scenes that take under a minute or two per solver; the
-#: others (stomatocytes, pear-l2-free, pear-membrane-free; the bulk-fluid scenes, which the FEM
+#: the default report compares the three scenes that take under two minutes per solver; the
+#: others (oblate-membrane, stomatocytes, pear-l2-free, pear-membrane-free; the bulk-fluid scenes, which the FEM
 #: does not run) are compared at --full
-DEFAULT_SCENES = ("oblate-l2", "pear-l2", "oblate-membrane", "pear-membrane")
+DEFAULT_SCENES = ("oblate-l2", "pear-l2", "pear-membrane")
 RATE_CASES = (("l2",), ("membrane",), ("l2", "membrane"), ("stokes",), ("membrane", "stokes"))
 TENSIONS = (0.0, 2.0)
 SAMPLES = 20001
