@@ -721,3 +721,40 @@ def plot(d: Path, summary: dict, arrays: dict) -> list[str]:
 def _savefig(fig, path: Path):
     """Save a matplotlib figure atomically (PNG)."""
     checkpoint.atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=100, format="png"))
+
+
+# ------------------------------------------------------------------------------ integrity
+def read_outputs(directory, temporaries: str = "error") -> list[str]:
+    """Open every file of a run folder with its reader (npz, json, vtu, png, pvd) and return
+    their names; an unreadable or unexpected file raises. ``temporaries``: what to do with the
+    ``.tmp-*`` names of an interrupted atomic write: "error" or "skip" (a killed process may
+    leave one behind; it never carries an output's name)."""
+    import os
+    import xml.etree.ElementTree as ET
+
+    import matplotlib.image as mpimg
+    import meshio
+
+    names = []
+    for root, _, files in os.walk(directory):
+        for f in files:
+            p = os.path.join(root, f)
+            if f.startswith(".tmp-"):
+                if temporaries == "skip":
+                    continue
+                raise AssertionError(f"temporary file left behind: {p}")
+            if f.endswith(".npz"):
+                with np.load(p, allow_pickle=False) as z:
+                    [z[k] for k in z.files]
+            elif f.endswith(".json"):
+                json.loads(Path(p).read_text())
+            elif f.endswith(".vtu"):
+                meshio.read(p)
+            elif f.endswith(".png"):
+                mpimg.imread(p)
+            elif f.endswith(".pvd"):
+                ET.parse(p)
+            else:
+                raise AssertionError(f"unexpected file {p}")
+            names.append(f)
+    return names

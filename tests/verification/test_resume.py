@@ -39,32 +39,10 @@ every = 1e-4
 
 
 def every_file_loads(d):
-    import matplotlib.image as mpimg
-    import meshio
+    """Every file of the run folder opens (a killed write may leave a temporary)."""
+    from vesicle_common.driver import read_outputs
 
-    seen = []
-    for root, _, files in os.walk(d):
-        for f in files:
-            p = os.path.join(root, f)
-            if f.startswith(".tmp-"):
-                continue  # a temporary of the killed write: never an output name
-            seen.append(f)
-            if f.endswith(".npz"):
-                with np.load(p, allow_pickle=False) as z:
-                    [z[k] for k in z.files]
-            elif f.endswith(".json"):
-                json.loads(open(p).read())
-            elif f.endswith(".vtu"):
-                meshio.read(p)
-            elif f.endswith(".png"):
-                mpimg.imread(p)
-            elif f.endswith(".pvd"):
-                import xml.etree.ElementTree as ET
-
-                ET.parse(p)
-            else:
-                raise AssertionError(f"unexpected file {p}")
-    return seen
+    return read_outputs(d, temporaries="skip")
 
 
 def vesicle(*args):

@@ -2,7 +2,6 @@
 failures mid-run keep the last good state; interrupt + resume is bit for bit; the fallback
 surface fields; the progress line; bad resumes."""
 import json
-import os
 
 import numpy as np
 import pytest
@@ -95,30 +94,7 @@ def scene(method="rk45"):
 
 def loads_every_file(d):
     """Every file in the run folder (recursively) opens with its reader; no temporaries."""
-    import meshio
-
-    names = []
-    for root, _, files in os.walk(d):
-        for f in files:
-            p = os.path.join(root, f)
-            names.append(f)
-            assert not f.startswith(".tmp-"), p
-            if f.endswith(".npz"):
-                with np.load(p, allow_pickle=False) as z:
-                    [z[k] for k in z.files]
-            elif f.endswith(".json"):
-                json.loads(open(p).read())
-            elif f.endswith(".vtu"):
-                meshio.read(p)
-            elif f.endswith(".png"):
-                import matplotlib.image as mpimg
-
-                mpimg.imread(p)
-            elif f.endswith(".pvd"):
-                import xml.etree.ElementTree as ET
-
-                ET.parse(p)
-    return names
+    return driver.read_outputs(d)
 
 
 def test_crossing_the_axis_stops_with_the_last_good_output(tmp_path):
