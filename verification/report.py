@@ -55,16 +55,24 @@ TOLERANCE = 1e-8
 
 
 def _git_revision() -> str:
-    try:
-        here = os.path.dirname(os.path.abspath(__file__))
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here,
-                             capture_output=True, text=True, timeout=5)
-        rev = out.stdout.strip() or "unknown"
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=here, capture_output=True, text=True, timeout=5).stdout
-        return rev + (" (with uncommitted changes)" if dirty.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
+    """Short git revision of the source: the package's own folder (editable install) or else the
+    working directory (a checkout installed with ``pip install .``, where the installed copy is
+    outside the repository); "unknown" if neither is a git checkout."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    for where in (here, os.getcwd()):
+        try:
+            out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=where,
+                                 capture_output=True, text=True, timeout=5)
+            rev = out.stdout.strip()
+            if out.returncode != 0 or not rev:
+                continue
+            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                                   cwd=where, capture_output=True, text=True, timeout=5).stdout
+            origin = "" if where == here else " (of the working directory)"
+            return rev + origin + (" (with uncommitted changes)" if dirty.strip() else "")
+        except (OSError, subprocess.SubprocessError):
+            continue
+    return "unknown"
 
 
 def _version() -> str:
