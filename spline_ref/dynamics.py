@@ -376,20 +376,17 @@ def _modes(dissipation, tension, lmax, elements, degree, drop, mu_tilde, mu_hat,
     geom = Geometry(basis, P)
     K = (F.energy().hessian(geom) + tension * F.area().hessian(geom)
          - 2.0 * tension * F.volume().hessian(geom))
+    # the damping of the time-dependent flow (bulk fluid through the cached single layer)
+    D = flow_damping(basis, geom, P, names + (("stokes",) if stokes else ()), mu_hat=mu_hat,
+                     mu_tilde=mu_tilde, mu=mu, mu_b=mu_b)
     if stokes:
-        from .stokes import SingleLayer, bulk_damping
-
-        D = bulk_damping(SingleLayer(basis), P, mu_b=mu_b)
-        if names:  # the fluid fixes the tangential motion: no artificial L2 tangential term
-            D = D + damping(geom, names, mu_hat=mu_hat, mu=mu,
-                            mu_tilde=0.0 if mu_tilde is None else mu_tilde)
         # an inextensible membrane in the fluid: local inextensibility (which implies volume
-        # conservation on the sphere), no translation constraint (the fluid holds the vesicle)
+        # conservation on the sphere, so the flow's volume column would be dependent here), no
+        # translation constraint (the fluid holds the vesicle)
         L = np.concatenate([pole_rows(basis.n).T,
                             inextensibility(geom, pressure_basis(basis, drop, coarsen))],
                            axis=1)
     else:
-        D = damping(geom, names, mu_hat=mu_hat, mu=mu, mu_tilde=mu_tilde)
         L = constraint_matrix(geom, names, drop=drop, coarsen=coarsen)
     Z = admissible_velocities(L)
     Kz, Dz = Z.T @ K @ Z, Z.T @ D @ Z

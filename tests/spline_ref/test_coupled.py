@@ -111,11 +111,10 @@ def test_short_coupled_run_keeps_the_energy_identity():
 #: driver's stationarity residual stays at 9.5e-2 of its initial value (> STALL_RATIO): the
 #: material parametrisation under-resolves the narrowing neck (final e 1.1e-3 above the graded
 #: statics equilibrium), so the driver reports "stalled"
-STALLED = pytest.mark.xfail(reason="discretisation floor of the stationarity residual at 24/4 "
-                                   "(9.5e-2 > STALL_RATIO): reported as stalled", strict=False)
-SCENES = ["pear-stokes", "pear-membrane-stokes",
-          pytest.param("stomatocyte-stokes", marks=STALLED),
-          pytest.param("stomatocyte-membrane-stokes", marks=STALLED)]
+#: recorded as measured, asserted as such so that a change of behaviour shows (the issue-6
+#: acceptance item "run to equilibrium" is not met for these two)
+STALLS = ("stomatocyte-stokes", "stomatocyte-membrane-stokes")
+SCENES = ["pear-stokes", "pear-membrane-stokes", *STALLS]
 
 
 @pytest.mark.slow
@@ -127,4 +126,7 @@ def test_shipped_coupled_scene(name, tmp_path):
     assert s["energy_identity_error"] <= 1e-6
     assert s["area_error"] < 1e-10 and s["volume_error"] < 1e-10
     assert (tmp_path / "energy.png").exists() and (tmp_path / "shapes.png").exists()
-    assert s["status"] == "finished", s["message"]
+    if name in STALLS:
+        assert s["status"] == "stalled", s["message"]
+    else:
+        assert s["status"] == "finished", s["message"]

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from verification.studies import scenes, stability
+from vesicle_common import driver
 
 
 @pytest.mark.parametrize("dissipation", ["l2", "membrane"])
@@ -26,11 +27,11 @@ def test_identity_and_rise_measures():
     t = np.linspace(0, 5, 51)
     e = 1 + np.exp(-t)
     q = 1 - np.exp(-t)  # the exact dissipated energy: e + q = 2
-    body, cum = scenes.identity(e, q)
+    body, cum, _ = driver.identity_errors(e, q, driver.BODY_FLOOR)
     assert body < 1e-12 and cum < 1e-14  # round-off of the differences
     q2 = q.copy()
     q2[10:] += 1e-5  # one interval dissipates 1e-5 too much
-    body2, cum2 = scenes.identity(e, q2)
+    body2, cum2, _ = driver.identity_errors(e, q2, driver.BODY_FLOOR)
     assert body2 > 1e-4 and cum2 > 1e-6
     W = np.exp(-t)
     assert scenes.roughness(W) == 0.0

@@ -14,6 +14,8 @@ dynamics issue: identity <= 1e-6 and constraint errors <= 1e-10 on every finishe
 """
 from __future__ import annotations
 
+from vesicle_common.driver import BODY_FLOOR  # the body of a run for the per-interval identity
+
 NAME = "scenes"
 TITLE = "Shipped relaxations (spline solver): energy identity and constraints"
 
@@ -59,27 +61,6 @@ def roughness(W) -> float | None:
     return float(max(rise.max(), 0.0))
 
 
-#: intervals dissipating less than this fraction of the initial energy are judged by the
-#: cumulative identity instead of their own ratio: there |de + dq| / dq measures the integrator's
-#: absolute accuracy in e (measured on pear-l2-free at rtol 1e-8: |de + dq| ~ 7e-12 while dq
-#: falls to 9e-9 in the last intervals, a ratio of 1.3e-3)
-TAIL_FLOOR = 1e-6
-
-
-def identity(e, q, floor: float = TAIL_FLOOR):
-    """(per-interval max |de + dq| / dq over intervals with dq > floor e_0, cumulative
-    max |e - e_0 + q| / (e_0 - e_end)) of an energy record e and dissipated energy q."""
-    import numpy as np
-
-    e, q = np.asarray(e, float), np.asarray(q, float)
-    de, dq = np.diff(e), np.diff(q)
-    sel = dq > floor * abs(e[0])
-    per = float(np.max(np.abs(de[sel] + dq[sel]) / dq[sel])) if sel.any() else None
-    drop = e[0] - e[-1]
-    cum = float(np.max(np.abs(e - e[0] + q)) / drop) if drop > 0 else None
-    return per, cum
-
-
 def run_case(case: dict) -> dict:
     import tempfile
     from pathlib import Path
@@ -87,6 +68,7 @@ def run_case(case: dict) -> dict:
     import numpy as np
 
     from spline_ref.relaxation import run
+    from vesicle_common import driver
 
     with tempfile.TemporaryDirectory() as tmp:
         s = run(case["scene"], out=Path(tmp), quiet=True)
@@ -96,7 +78,8 @@ def run_case(case: dict) -> dict:
     out = {k: s.get(k) for k in KEYS}
     out["scene"] = case["scene"]
     if "e" in d:
-        out["identity_body"], out["identity_cumulative"] = identity(d["e"], d["dissipated"])
+        out["identity_body"], out["identity_cumulative"], _ = driver.identity_errors(
+            d["e"], d["dissipated"], driver.BODY_FLOOR)
     out["dissipation_roughness"] = roughness(W)
     out["seconds"] = s.get("seconds")
     return out
@@ -129,7 +112,7 @@ def summarise(results, out) -> dict:
                if x is not None]
         if ids:
             claims.append({"claim": f"{r['scene']}: energy identity dE/dt = -2W (per output "
-                                    f"interval dissipating > {TAIL_FLOOR:g} e_0, and "
+                                    f"interval dissipating > {BODY_FLOOR:g} e_0, and "
                                     f"cumulative)", "measured": max(ids),
                            "tolerance": IDENTITY_TOLERANCE,
                            "pass": bool(max(ids) <= IDENTITY_TOLERANCE)})
