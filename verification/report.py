@@ -40,6 +40,7 @@ import traceback
 import numpy as np
 
 from verification.cases import STATIC_CASES
+from vesicle_common.driver import json_default
 
 NAME = "equilibrium"
 TITLE = "Equilibrium shapes: every solver against the reference"
@@ -329,7 +330,7 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
     with open(out_root / "results.json", "w") as fh:
         json.dump({"header": head, "verdict": verdict, "screenshot": shot,
                    "tolerance_equilibrium": TOLERANCE, "sections": sections}, fh, indent=1,
-                  default=_json_default)
+                  default=json_default)
     n_claims = sum(len(s["claims"]) for s in sections)
     n_fail = sum(not c["pass"] for s in sections for c in s["claims"])
     print(f"\n{verdict}: {n_claims - n_fail}/{n_claims} claims pass; sections: "
@@ -342,12 +343,7 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
     return 0 if (ok or not strict) else 1
 
 
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return str(obj)
+
 
 
 def _md_cell(x):

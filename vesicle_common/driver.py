@@ -652,17 +652,23 @@ def _finish(summary, outdir, sc, arrays, model, states, want_surfaces=True, want
                 summary["surface"] = {"error": f"{type(exc).__name__}: {exc}"}
     if (d / CHECKPOINT).exists():
         summary["checkpoint"] = str(d / CHECKPOINT)
-    text = json.dumps(summary, indent=1, default=_json_default)
+    text = json.dumps(summary, indent=1, default=json_default)
     checkpoint.atomic_write(d / "summary.json", lambda tmp: Path(tmp).write_text(text))
     return summary
 
 
-def _json_default(obj):
+def json_default(obj):
+    """``json.dumps(default=...)`` for the files the package writes: numpy scalars and arrays as
+    Python numbers and lists, anything else as a float if it is one, else as its string."""
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):
         return obj.tolist()
-    return float(obj)
+    try:
+        return float(obj)
+    except (TypeError, ValueError):
+        return str(obj)
+
 
 
 # ------------------------------------------------------------------------------ figures
