@@ -6,8 +6,10 @@ The flow (seed ch. 2.2-2.4; PHYSICS.md): find xdot and multipliers lambda with
 
 on the FREE DOFs (pole regularity r = 0, z' = 0 at both poles is built into the DOF layout of
 :class:`membrane_fem.geometry.HermiteCurve`: those four DOFs of x and xdot are zero), with
-D from :mod:`membrane_fem.dissipation` (the bulk fluid, "stokes", is NOT implemented in
-membrane_fem: asking for it raises ValueError) and the constraint columns L:
+D from :mod:`membrane_fem.dissipation` (L2, membrane viscosity) plus, with "stokes", the bulk
+damping D_st = C A_c^-1 C^T of :mod:`membrane_fem.stokes` (viscosity mu_b; no artificial
+tangential L2 friction then: the fluid fixes the tangential motion), and the constraint
+columns L:
 
 * global area dS/dx (when the membrane is not locally inextensible, i.e. L2 alone);
 * local inextensibility int q div_s V dS = 0 for every q in the pressure space (membrane
@@ -21,9 +23,11 @@ membrane_fem: asking for it raises ValueError) and the constraint columns L:
   of relaxations (tests/membrane_fem/test_relaxation.py). :func:`inf_sup` measures the discrete
   inf-sup constant: on the sphere, 8..64 elements, P0 0.829, P1 0.894, P2 0.706, constant to
   three digits (no collapse; tests/membrane_fem/test_dynamics.py);
-* volume dV/dx (if the scene constrains it);
+* volume dV/dx (if the scene constrains it; always with the bulk fluid, whose deflated single
+  layer charges volume changes only a finite dissipation: :mod:`membrane_fem.stokes`);
 * axial translation int zdot dS = 0 when membrane viscosity is the only dissipation (nothing else
-  resists a rigid translation along z; the area-weighted centroid then stays put).
+  resists a rigid translation along z; the area-weighted centroid then stays put). The bulk
+  fluid resists it (Stokes drag), so no translation column with "stokes".
 
 The KKT matrix [[D, L], [L^T, 0]] is dense (a few hundred unknowns) and solved by LU.
 W = xdot^T D xdot / 2 and dE/dt = dE/dx . xdot = -2 W exactly for the semi-discrete flow.
@@ -33,7 +37,9 @@ eigenproblem K phi = gamma D phi on the null space of the constraints, K the Hes
 E + sigma S - p V with p = 2 sigma (R0 = 1), the eigenvector of mode l picked by its normal
 displacement's Legendre content (purity). Reference (amplitude rates, PHYSICS.md / Seifert 1997):
 gamma_l = (l-1)(l+2)[l(l+1) + sigma] / sum(D) with D_L2 = mu_hat,
-D_mem = 4 mu (l-1)(l+2)/(l(l+1)), D_bulk = mu_b (2l+1)(2l^2+2l-1)/(l(l+1)).
+D_mem = 4 mu (l-1)(l+2)/(l(l+1)), D_bulk = mu_b (2l+1)(2l^2+2l-1)/(l(l+1)) (see
+:func:`reference_rate`). Measured (tests/membrane_fem/test_stokes.py): the bulk rates converge
+like h^4 (l = 8: 4.6e-4, 9.2e-5, 5.8e-6, 3.6e-7 at 32, 48, 96, 192 elements).
 """
 from __future__ import annotations
 
@@ -125,6 +131,10 @@ class Flow:
             raise ValueError(f"dissipation must be a non-empty list of distinct "
                              f"{', '.join(DISSIPATIONS)}, got {list(self.dissipation)}")
         object.__setattr__(self, "dissipation", d)
+        if "stokes" in d and not self.volume:
+            raise ValueError("the bulk fluid conserves the volume: a flow with stokes needs "
+                             "volume=True (the deflated single layer charges volume changes "
+                             "only a finite dissipation; membrane_fem.stokes)")
 
     @property
     def local_area(self) -> bool:
@@ -146,14 +156,25 @@ class FlowOperator:
         self.pressure = PressureSpace(curve, flow.pressure) if flow.local_area else None
         self.stokes = None
         if "stokes" in flow.dissipation:
-            raise ValueError("the bulk fluid (stokes) is not implemented in membrane_fem: "
-                             "use the spline solver")
+            from membrane_fem.stokes import single_layer
+
+            self.stokes = single_layer(curve)
+        #: the local (pointwise) dissipations, assembled by jet-slot coefficients
+        self._local = any(d in flow.dissipation for d in ("l2", "membrane"))
 
     def damping(self, x: np.ndarray, q=None) -> np.ndarray:
         """D (ndof, ndof), dense."""
         q = self.curve.jet(x) if q is None else q
         f = self.flow
-        D = self.tab.matrix(dis.coefficients(q, f.dissipation, f.mu_hat, f.mu))
+        D = np.zeros((self.curve.ndof, self.curve.ndof))
+        if self._local:
+            # the full tuple: with "stokes" present the L2 term gets no artificial tangential
+            # friction (the fluid fixes the tangential motion; dis.mu_tilde_for)
+            D += self.tab.matrix(dis.coefficients(q, f.dissipation, f.mu_hat, f.mu))
+        if self.stokes is not None:
+            from membrane_fem.stokes import bulk_damping
+
+            D += bulk_damping(self.stokes, x, mu_b=f.mu_b)
         return D
 
     def constraints(self, x: np.ndarray, q=None) -> tuple[np.ndarray, list[str]]:
@@ -284,7 +305,17 @@ def _discrete_sphere(curve: HermiteCurve, tol: float = 1e-10) -> np.ndarray:
 
 
 def reference_rate(l: int, dissipation, tension=0.0, mu_hat=1.0, mu=1.0, mu_b=1.0) -> float:
-    """Amplitude rate of mode l of a quasi-spherical vesicle (R0 = kappa = 1), frictions added."""
+    """Amplitude rate of mode l of a quasi-spherical vesicle (R0 = kappa = 1), frictions added.
+
+    Stiffness (l-1)(l+2)[l(l+1) + sigma] (Helfrich; Milner & Safran, Phys. Rev. A 36, 4371
+    (1987)). Frictions per unit normal amplitude: L2 mu_hat; membrane viscosity
+    4 mu (l-1)(l+2)/(l(l+1)) (tangential flow slaved by inextensibility, u_t = 2 u_n/(l(l+1)) on
+    the harmonics (P_l e_r, dP_l/dth e_th)); bulk fluid of equal viscosity mu_b inside and out
+    mu_b (2l+1)(2l^2+2l-1)/(l(l+1)) (Milner & Safran 1987; Seifert, Adv. Phys. 46, 13 (1997)),
+    which is also what the sphere's single layer (:func:`membrane_fem.stokes.sphere_block`)
+    gives with that slaved tangential velocity: the power q . u of u = (1, 2/(l(l+1))) with
+    q = block^-1 u. All act on the same inextensible velocity, so the frictions add.
+    """
     ll = l * (l + 1.0)
     Dsum = 0.0
     if "l2" in dissipation:

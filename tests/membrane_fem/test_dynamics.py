@@ -85,7 +85,7 @@ def test_modes_input_errors():
         modes(("l2",), degree=5)
     with pytest.raises(ValueError):
         modes(("viscous",))
-    with pytest.raises(ValueError, match="stokes"):
-        modes(("stokes",))
+    with pytest.raises(ValueError):
+        modes(("stokes", "stokes"))
     with pytest.raises(ValueError):
         modes(("l2",), lmax=8, elements=4)
