@@ -79,7 +79,7 @@ import time
 from functools import cached_property
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import cholesky, solve_triangular
 
 from spline_ref.stokes import ring_kernel, tanh_sinh
 
@@ -361,8 +361,11 @@ def bulk_damping(layer: SingleLayer, x=None, shape=None, mu_b: float = 1.0,
         r0, _, dr0, dz0 = tgt
         area = float(np.sum(TWO_PI * r0 * np.hypot(dr0, dz0) * layer.w0))
         A = A + deflation_constant(area, mu_b) * np.outer(b, b)
-    Df = C @ cho_solve(cho_factor(A), C)
+    # D = C A_c^-1 C = G^T G with G = Lc^-1 C, A_c = Lc Lc^T: symmetric by construction
+    G = solve_triangular(cholesky(A, lower=True, check_finite=False), C, lower=True,
+                         check_finite=False)
     D = np.zeros((layer.ndof, layer.ndof))
+    Df = G.T @ G
     D[np.ix_(fr, fr)] = 0.5 * (Df + Df.T)
     return (D, A, C) if return_parts else D
 
