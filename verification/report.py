@@ -53,6 +53,16 @@ SOLVERS = (
 )
 #: agreement with the reference asked of the default resolutions (statics issues: 1e-8)
 TOLERANCE = 1e-8
+#: how the section times are measured (printed in the header of the page and the summary)
+SECTION_TIMES = ("Section times: every section's cases are submitted at the start, so a "
+                 "section's cases run on the workers while earlier sections are summarised; a "
+                 "section's wall time is the time this process spent on it (waiting for its "
+                 "cases still running, then summarising: writing its figures and tables), and the "
+                 "sections' wall times add up to the total. Cases' run time: the sum of the wall "
+                 "times of its cases where they ran.")
+SECTION_TIMES_SERIAL = ("Section times (serial run): a section's wall time is that of running its "
+                        "cases in this process and summarising them; the sections' wall times add "
+                        "up to the total.")
 
 
 def _git_revision() -> str:
@@ -99,8 +109,9 @@ def _cpu_model() -> str:
 # ------------------------------------------------------------------------------ first section
 # (a study in the sense of verification.studies, so that its solves run through the sweeps too)
 def cases(level: str) -> list[dict]:
-    """The canonical cases x installed solvers (quick: the three c0 = 0 cases)."""
-    chosen = STATIC_CASES[:3] if level == "quick" else STATIC_CASES
+    """The canonical cases x installed solvers (quick: the first two, prolate and oblate at
+    c0 = 0; the stomatocyte costs the FEM 10-25 s on this machine)."""
+    chosen = STATIC_CASES[:2] if level == "quick" else STATIC_CASES
     out = []
     for branch, v, c0 in chosen:
         for name, modname, kwargs in SOLVERS:
@@ -136,9 +147,14 @@ def _case_key(c):
 
 
 def summarise(results, out) -> dict:
-    """Table of every canonical solve, the agreement claims and ``shapes.png``."""
+    """Table of every canonical solve, the agreement claims and ``shapes.png``. ``results``:
+    (case, result) pairs; a case whose run raised counts as not converged (with its message)."""
+    from verification.sweeps import FAILED
+
     per = {}
     for c, d in results:
+        if FAILED in d:
+            d = {"converged": False, "message": f"raised {d[FAILED]}"}
         per.setdefault(_case_key(c), {})[c["solver"]] = d
     head = ["case", "solver", "e", "|e - e_ref|", "tension", "pressure", "elements", "degree",
             "seconds", "converged"]
@@ -163,7 +179,8 @@ def summarise(results, out) -> dict:
                          str(d.get("elements", "")), str(d.get("degree", "")),
                          f"{d.get('seconds', 0):.2f}", str(d.get("converged"))])
         if not ref.get("converged"):
-            claims.append({"claim": f"{key}: the reference converged", "measured": "no",
+            claims.append({"claim": f"{key}: the reference converged",
+                           "measured": str(ref.get("message", "no")),
                            "tolerance": None, "pass": False})
     _plot(per, out / "shapes.png")
     outlines = {k: {n: d.get("outline") for n, d in s.items()} for k, s in per.items()}
@@ -223,12 +240,19 @@ def _plot(per, path):
 
 # ------------------------------------------------------------------------------ the report
 def _section(name, title, level, runner, out_root, verbose):
-    """Run one study; a dict with status ok / missing / failed, its summary and raw results."""
+    """Run one study; a dict with status ok / missing / failed, its summary and raw results.
+
+    ``runner(module)`` returns the study's results in case order (a case that raised is a
+    :func:`verification.sweeps.failed_result`, which the study's summarise reports as a FAIL
+    claim). ``seconds``: the wall time of this call (waiting for the cases still running, then
+    summarising); ``wait_seconds`` and ``summary_seconds`` split it."""
     from verification import studies
+    from verification.sweeps import FAILED
 
     t0 = time.perf_counter()
     sec = {"name": name, "title": title, "status": "ok", "figures": [], "tables": [],
-           "claims": [], "markdown": "", "message": "", "results": [], "cases": 0}
+           "claims": [], "markdown": "", "message": "", "results": [], "cases": 0,
+           "failed_cases": 0}
     try:
         module = sys.modules[__name__] if name == NAME else studies.load(name)
         sec["title"] = getattr(module, "TITLE", title)
@@ -239,8 +263,12 @@ def _section(name, title, level, runner, out_root, verbose):
         sec["cases"] = len(module.cases(level))
         results = runner(module)
         sec["results"] = results
+        sec["failed_cases"] = sum(FAILED in r for r in results if isinstance(r, dict))
+        t_sum = time.perf_counter()
+        sec["wait_seconds"] = t_sum - t0
         summary = module.summarise(results if name != NAME else
                                    list(zip(module.cases(level), results)), folder)
+        sec["summary_seconds"] = time.perf_counter() - t_sum
         for f in summary.get("figures", []):
             f = dict(f)
             for k in ("file", "data"):
@@ -296,17 +324,37 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
     names = [NAME] + [s for s in studies.STUDIES if studies_only is None or s in studies_only]
     sections = []
     with sweeps.dask_client(scheduler=scheduler, serial=serial) as client:
-        def runner(module):
-            return sweeps.run_sweep(module, level, serial=serial, client=client,
-                                    progress=not quiet)
+        # every section's cases are submitted before the first is waited for (with a cluster),
+        # so the workers run the later sections' cases while this process summarises
+        pending = {}
+        for name in names:
+            try:
+                module = (importlib.import_module("verification.report") if name == NAME
+                          else studies.load(name))
+                pending[name] = sweeps.Sweep(module, level, client=client, progress=not quiet)
+            except Exception as exc:        # reported by _section (missing or failed)
+                pending[name] = exc
+
+        def runner_for(name):
+            def runner(module):
+                p = pending[name]
+                if isinstance(p, Exception):
+                    raise p
+                return p.results()
+            return runner
 
         for name in names:
-            sections.append(_section(name, name, level, runner, out_root, not quiet))
-            if name == NAME and sections[-1]["tables"]:
-                _print_table(sections[-1]["tables"][0])
+            sec = _section(name, name, level, runner_for(name), out_root, not quiet)
+            p = pending[name]
+            if isinstance(p, sweeps.Sweep):
+                sec["case_seconds"] = float(sum(t for t in p.case_seconds if t is not None))
+            sections.append(sec)
+            if name == NAME and sec["tables"]:
+                _print_table(sec["tables"][0])
     wall = time.perf_counter() - t_start
     head = header_info(level, wall, mode)
     head["load"] = f"at start {load_start}, at end {head['load']} (1, 5, 15 min averages)"
+    head["section_times"] = SECTION_TIMES_SERIAL if serial else SECTION_TIMES
 
     shot = {"status": "skipped", "message": "screenshot not requested"}
     from verification import screenshot as shotmod
@@ -358,9 +406,13 @@ def _write_summary(path, head, sections, shot, verdict):
          f"load average {head['load']}.", "",
          f"**{verdict}**: {sum(c['pass'] for s in sections for c in s['claims'])} of "
          f"{sum(len(s['claims']) for s in sections)} claims pass.", "",
-         "| section | status | cases | wall (s) | claims passed |", "|---|---|---|---|---|"]
+         head.get("section_times", ""), "",
+         "| section | status | cases | failed cases | wall (s) | of which summary (s) | "
+         "cases' run time (s) | claims passed |", "|---|---|---|---|---|---|---|---|"]
     for s in sections:
-        L.append(f"| {s['title']} | {s['status']} | {s['cases']} | {s['seconds']:.1f} | "
+        L.append(f"| {s['title']} | {s['status']} | {s['cases']} | {s.get('failed_cases', 0)} | "
+                 f"{s['seconds']:.1f} | {_fmt(s.get('summary_seconds'), '.1f')} | "
+                 f"{_fmt(s.get('case_seconds'), '.1f')} | "
                  f"{sum(c['pass'] for c in s['claims'])}/{len(s['claims'])} |")
     L += ["", f"Headless-browser check: {shot['message']}", ""]
     for s in sections:

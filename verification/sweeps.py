@@ -15,8 +15,13 @@ ran (:func:`same_results` compares two result lists, ignoring every key named ``
 is where studies put wall times): every case starts from the same solver state
 (:func:`reset_solver_state`), whatever ran before it in that process.
 
+A case that raises does not stop its sweep: its result is recorded as failed
+(:func:`failed_result`: the case's keys and :data:`FAILED` = the exception's one-line message),
+the other cases still run, and the study's ``summarise`` gets every result in case order.
+
 One cluster serves a whole report: open it with :func:`dask_client` (a context manager that also
-closes it on error or Ctrl-C) and pass the client to :func:`run_sweep`.
+closes it on error or Ctrl-C) and pass the client to :func:`run_sweep`, or make a :class:`Sweep`
+per study (which submits its cases at once) and collect them later, as the report does.
 """
 from __future__ import annotations
 
@@ -115,58 +120,123 @@ class Progress:
             sys.stderr.flush()
 
 
+# ------------------------------------------------------------------------------ failed cases
+#: the key that marks a case whose ``run_case`` raised (its value: the one-line message)
+FAILED = "case_failed"
+
+
+def one_line(exc: BaseException) -> str:
+    """``"TypeName: first line of the message"``."""
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
+
+
+def failed_result(case: dict, exc: BaseException, seconds: float | None = None) -> dict:
+    """The result recorded for a case that raised: the case's keys, ``FAILED``: the exception's
+    one-line message, and ``seconds``. Deterministic (the identity check ignores ``seconds``)."""
+    return {**case, FAILED: one_line(exc), "seconds": seconds}
+
+
+def is_failed(result) -> bool:
+    """True for a result recorded by :func:`failed_result`."""
+    return isinstance(result, dict) and FAILED in result
+
+
+def _timed(module_name: str, case: dict, raise_errors: bool = False):
+    """(result, wall seconds) of :func:`evaluate`; a case that raises gives its
+    :func:`failed_result` (or, with ``raise_errors``, a RuntimeError naming the case)."""
+    t0 = time.perf_counter()
+    try:
+        res = evaluate(module_name, case)
+    except Exception as exc:
+        if raise_errors:
+            raise RuntimeError(f"{module_name}.run_case({case!r}) failed: {one_line(exc)}") \
+                from exc
+        res = failed_result(case, exc, time.perf_counter() - t0)
+    return res, time.perf_counter() - t0
+
+
+# ------------------------------------------------------------------------------ sweeps
+class Sweep:
+    """The cases of one study at one level, submitted at once and collected later.
+
+    With a ``client`` the cases are submitted to the cluster when the Sweep is made (so that a
+    report can submit every section's cases before it waits for the first: the workers never
+    idle between sections); without one (serial) they run when :meth:`results` is called.
+    ``raise_errors``: a case that raises makes :meth:`results` raise (with the case in the
+    message) instead of recording it with :func:`failed_result`.
+    """
+
+    def __init__(self, study, level: str, client=None, progress: bool = True,
+                 raise_errors: bool = False):
+        if isinstance(study, str):
+            study = importlib.import_module(f"verification.studies.{study}")
+        self.module_name = study.__name__
+        self.label = getattr(study, "NAME", self.module_name)
+        self.cases = list(study.cases(level))
+        self.client, self.progress, self.raise_errors = client, progress, raise_errors
+        #: wall time of each case where it ran (s), filled by :meth:`results`
+        self.case_seconds: list[float | None] = [None] * len(self.cases)
+        self.futures = None
+        if client is not None:
+            # pure=False: a case is evaluated once per sweep even if an identical one ran before
+            self.futures = [client.submit(_timed, self.module_name, c, raise_errors,
+                                          pure=False) for c in self.cases]
+
+    def results(self) -> list[dict]:
+        """The results in case order (waits for them); see the class docstring."""
+        bar = Progress(self.label, len(self.cases), enabled=self.progress)
+        try:
+            if self.futures is None:
+                out = []
+                for i, case in enumerate(self.cases):
+                    res, self.case_seconds[i] = _timed(self.module_name, case,
+                                                       self.raise_errors)
+                    out.append(res)
+                    bar.step()
+                return out
+            return self._collect(bar)
+        finally:
+            bar.close()
+
+    def _collect(self, bar):
+        from distributed import as_completed
+
+        index = {f.key: i for i, f in enumerate(self.futures)}
+        out = [None] * len(self.cases)
+        try:
+            for fut in as_completed(self.futures):
+                i = index[fut.key]
+                try:
+                    out[i], self.case_seconds[i] = fut.result()
+                except Exception as exc:   # the worker died (KilledWorker), or raise_errors
+                    if self.raise_errors:
+                        raise
+                    out[i] = failed_result(self.cases[i], exc)
+                bar.step()
+        finally:
+            for fut in self.futures:
+                fut.cancel()
+        return out
+
+
 def run_sweep(study, level: str, scheduler: str | None = None, serial: bool = False,
-              progress: bool = True, client=None) -> list[dict]:
+              progress: bool = True, client=None, raise_errors: bool = False) -> list[dict]:
     """``study.run_case`` over ``study.cases(level)``, results in case order (list of dicts).
 
     ``study``: a study module (or its name under ``verification.studies``). ``client``: an open
     ``distributed.Client`` to use (e.g. from :func:`dask_client`); without it a cluster is opened
     for this sweep alone (or ``scheduler`` is connected to, or with ``serial`` none is used).
-    An exception raised by a case is raised here (with the case in the message).
+    A case that raises is recorded as :func:`failed_result` (its key :data:`FAILED` holds the
+    exception's one-line message) and the others still run; with ``raise_errors`` it is raised
+    here instead (a RuntimeError naming the case).
     """
-    if isinstance(study, str):
-        study = importlib.import_module(f"verification.studies.{study}")
-    module_name = study.__name__
-    cases = list(study.cases(level))
-    bar = Progress(getattr(study, "NAME", module_name), len(cases), enabled=progress)
-    try:
-        if serial and client is None:
-            results = []
-            for case in cases:
-                results.append(_checked(evaluate, module_name, case))
-                bar.step()
-            return results
-        if client is None:
-            with dask_client(scheduler=scheduler) as own:
-                return _run_on(own, module_name, cases, bar)
-        return _run_on(client, module_name, cases, bar)
-    finally:
-        bar.close()
-
-
-def _checked(fun, module_name, case):
-    try:
-        return fun(module_name, case)
-    except Exception as exc:
-        raise RuntimeError(f"{module_name}.run_case({case!r}) failed: "
-                           f"{type(exc).__name__}: {exc}") from exc
-
-
-def _run_on(client, module_name, cases, bar):
-    from distributed import as_completed
-
-    # pure=False: a case is evaluated once per sweep even when an identical one ran before
-    futures = [client.submit(_checked, evaluate, module_name, case, pure=False) for case in cases]
-    index = {f.key: i for i, f in enumerate(futures)}
-    results = [None] * len(cases)
-    try:
-        for fut in as_completed(futures):
-            results[index[fut.key]] = fut.result()
-            bar.step()
-    finally:
-        for fut in futures:
-            fut.cancel()
-    return results
+    if client is not None or serial:
+        return Sweep(study, level, client=client, progress=progress,
+                     raise_errors=raise_errors).results()
+    with dask_client(scheduler=scheduler) as own:
+        return Sweep(study, level, client=own, progress=progress,
+                     raise_errors=raise_errors).results()
 
 
 # ------------------------------------------------------------------------------ identity check

@@ -108,3 +108,30 @@ def test_screenshot_detects_a_missing_figure_and_a_blank_page(tmp_path):
     assert res["status"] == "failed"
     assert "missing.png missing or not a valid PNG" in res["message"]
     assert "blank" in res["message"]                  # nothing but a broken-image icon
+
+
+def test_a_failing_case_does_not_fail_its_section(tmp_path, monkeypatch):
+    """One rates case raises (no degree): the section still runs and draws the others, and the
+    failed case is a FAIL claim with the exception's message; the report says FAIL."""
+    from verification import sweeps
+    from verification.studies import rates
+
+    good = [{"solver": "spline", "dissipation": "l2", "degree": 3, "elements": n}
+            for n in (8, 16, 24)]
+    monkeypatch.setattr(rates, "cases", lambda level: good + [
+        {"solver": "spline", "dissipation": "l2", "elements": 8}])
+    monkeypatch.setattr(report, "STATIC_CASES", report.STATIC_CASES[:1])
+    status = report.main(quick=True, out=str(tmp_path), serial=True, quiet=True,
+                         studies_only=("rates",), screenshot=False, strict=True)
+    assert status == 1
+    data = json.loads((tmp_path / "results.json").read_text())
+    sec = data["sections"][1]
+    assert sec["name"] == "rates" and sec["status"] == "ok" and sec["failed_cases"] == 1
+    assert sweeps.FAILED in sec["results"][3]
+    fails = [c for c in sec["claims"] if not c["pass"]]
+    assert [c["measured"] for c in fails] == ["KeyError: 'degree'"]
+    assert "elements=8" in fails[0]["claim"] and "solver=spline" in fails[0]["claim"]
+    assert (tmp_path / "rates" / "rates_convergence.png").stat().st_size > 10_000
+    assert data["verdict"] == "FAIL"
+    md = (tmp_path / "summary.md").read_text()
+    assert fails[0]["claim"] in md and "KeyError: 'degree'" in md

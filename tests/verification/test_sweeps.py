@@ -60,15 +60,62 @@ def test_scheduler_on_loopback_equals_serial():
     assert sweeps.same_results(serial, remote), sweeps.differences(serial, remote)
 
 
-def test_failing_case_names_the_case():
-    study = types.SimpleNamespace(__name__="verification.studies.rates", NAME="bad",
-                                  cases=lambda level: [{"solver": "spline", "dissipation": "l2",
-                                                        "degree": 3, "elements": 2}])
+def _study_with_a_failing_case():
+    """Rates cases, the third of which raises in run_case (no degree: KeyError)."""
+    from verification.studies import rates
+
+    picked = [{"solver": "spline", "dissipation": "l2", "degree": 3, "elements": n}
+              for n in (8, 12)]
+    picked.insert(2, {"solver": "spline", "dissipation": "l2", "elements": 8})
+    picked.append({"solver": "spline", "dissipation": "l2", "degree": 3, "elements": 16})
+    return types.SimpleNamespace(__name__=rates.__name__, NAME="rates-one-fails",
+                                 cases=lambda level: picked)
+
+
+def _check_one_failed(res, study):
+    assert len(res) == len(study.cases("quick")) == 4
+    assert [sweeps.is_failed(r) for r in res] == [False, False, True, False]
+    bad = res[2]
+    assert bad[sweeps.FAILED] == "KeyError: 'degree'"          # the one-line message
+    assert bad["elements"] == 8 and "degree" not in bad        # the case's own keys
+    assert all(r["ok"] for i, r in enumerate(res) if i != 2)   # the others ran
+
+
+def test_failing_case_is_recorded_serial():
+    study = _study_with_a_failing_case()
     res = sweeps.run_sweep(study, "quick", serial=True, progress=False)
-    assert res[0]["ok"] is False and "elements" in res[0]["message"]   # ValueError is data
-    study.cases = lambda level: [{"solver": "spline", "dissipation": "l2"}]  # no degree: KeyError
-    with pytest.raises(RuntimeError, match="run_case"):
-        sweeps.run_sweep(study, "quick", serial=True, progress=False)
+    _check_one_failed(res, study)
+    # an impossible input is data of the study (ValueError -> ok False), not a failed case
+    study2 = types.SimpleNamespace(__name__=study.__name__, NAME="bad", cases=lambda level: [
+        {"solver": "spline", "dissipation": "l2", "degree": 3, "elements": 2}])
+    (r,) = sweeps.run_sweep(study2, "quick", serial=True, progress=False)
+    assert not sweeps.is_failed(r) and r["ok"] is False and "elements" in r["message"]
+    with pytest.raises(RuntimeError, match=r"run_case\(.*KeyError: 'degree'"):
+        sweeps.run_sweep(study, "quick", serial=True, progress=False, raise_errors=True)
+
+
+def test_failing_case_is_recorded_on_local_cluster(tmp_path):
+    """The same on a real LocalCluster (2 processes), through a Sweep (submitted when made,
+    collected later, as the report does): identical results, and the study's summarise reports
+    the failed case as a FAIL claim and draws the others."""
+    from verification.studies import rates
+
+    study = _study_with_a_failing_case()
+    serial = sweeps.run_sweep(study, "quick", serial=True, progress=False)
+    with sweeps.dask_client() as client:
+        sweep = sweeps.Sweep(study, "quick", client=client, progress=False)
+        assert len(sweep.futures) == 4
+        parallel = sweep.results()
+        assert all(t is not None and t > 0 for t in sweep.case_seconds)
+        with pytest.raises(RuntimeError, match="KeyError"):
+            sweeps.run_sweep(study, "quick", client=client, progress=False, raise_errors=True)
+    _check_one_failed(parallel, study)
+    assert sweeps.same_results(serial, parallel), sweeps.differences(serial, parallel)
+    summary = rates.summarise(parallel, tmp_path)
+    fails = [c for c in summary["claims"] if not c["pass"]]
+    assert len(fails) == 1 and "elements=8" in fails[0]["claim"]
+    assert fails[0]["measured"] == "KeyError: 'degree'"
+    assert (tmp_path / "rates_convergence.png").stat().st_size > 10_000
 
 
 def test_cluster_closed_on_interrupt():

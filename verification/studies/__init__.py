@@ -79,3 +79,31 @@ def write_csv(path, rows: list[dict], columns=None) -> None:
         w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
+
+
+# ------------------------------------------------------------------------------ failed cases
+def case_label(case: dict) -> str:
+    """A short ``key=value`` description of a case (without bulky or internal keys)."""
+    from verification.sweeps import FAILED
+
+    skip = {FAILED, "seconds", "kwargs", "module"}
+    return ", ".join(f"{k}={v}" for k, v in case.items() if k not in skip
+                     and isinstance(v, (str, int, float, bool, type(None))))
+
+
+def split_failed(results):
+    """(results that ran, FAIL claims naming each case whose run_case raised).
+
+    A failed case is a result marked by :func:`verification.sweeps.failed_result`; each gets
+    the claim "case ... ran" with the exception's one-line message as measured, so that a study
+    summarises the other results and the report still shows the failure."""
+    from verification.sweeps import FAILED
+
+    ran, claims = [], []
+    for r in results:
+        if isinstance(r, dict) and FAILED in r:
+            claims.append({"claim": f"case {case_label(r)} ran", "measured": r[FAILED],
+                           "tolerance": None, "pass": False})
+        else:
+            ran.append(r)
+    return ran, claims

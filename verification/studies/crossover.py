@@ -177,8 +177,12 @@ def summarise(results, out) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from verification.studies import write_csv
+    from verification.studies import split_failed, write_csv
 
+    results, failed_claims = split_failed(results)
+    if not results:
+        return {"figures": [], "tables": [], "claims": failed_claims,
+                "markdown": "No case of this study ran."}
     x = np.array([r["ratio"] for r in results])
     R0 = np.array([r["R0_m"] for r in results])
     tau = np.array([r["tau_E_s"] for r in results])
@@ -235,6 +239,7 @@ def summarise(results, out) -> dict:
          "measured": round(Rc / ELL, 5) if math.isfinite(Rc) else "not fitted",
          "tolerance": None, "pass": bool(math.isfinite(Rc))},
     ]
+    claims += failed_claims
     rows = [[f"{r['ratio']:.4g}", f"{r['R0_m'] * 1e6:.4g}", f"{r['tau_E_s']:.5e}",
              f"{r['gamma_reduced']:.6g}", f"{r['share']:.3f}"] for r in results]
     md = (f"Asymptotic slopes {s_lo:.4f} (R0 << l) and {s_hi:.4f} (R0 >> l); over the seed's "

@@ -102,8 +102,9 @@ def summarise(results, out) -> dict:
     import numpy as np
 
     from verification import phase_diagram as pd
-    from verification.studies import write_csv
+    from verification.studies import split_failed, write_csv
 
+    results, failed_claims = split_failed(results)
     traces = {r["branch"]: r for r in results if r["part"] == "trace"}
     cross = {r["pair"]: r for r in results if r["part"] == "crossing"}
     branches = {}
@@ -175,6 +176,7 @@ def summarise(results, out) -> dict:
         points.append(["oblate stability change", f"{v:.9f}", "", "", ""])
     if ob.get("poles_touch"):
         points.append(["oblate poles touch", f"{ob['poles_touch']:.9f}", "", "", ""])
+    claims += failed_claims
     ends = "; ".join(f"{k}: {t['end']} ({len(t['rows'])} points)" for k, t in traces.items())
     return {"figures": [{"file": "phase_diagram.png", "data": "phase_diagram.json",
                          "caption": "Reduced bending energy e against reduced volume v for the "

@@ -2,7 +2,9 @@
 
 Every scene in ``vesicle_common/scene_files`` is run as shipped (``spline_ref.relaxation.run``)
 at ``full``; ``default`` runs the four that take under a minute each (:data:`DEFAULT`) and
-``quick`` the cheapest (:data:`QUICK`). The others take 5 to 30 minutes on this 2-core machine
+``quick`` the cheapest (:data:`QUICK`, oblate-l2: 8 s quiet, 20 s at load 10; pear-membrane
+needs the pear's statics first and took 70 s loaded). The runs write no surfaces, plots or
+checkpoints (only the trajectory the study reads). The others take 5 to 30 minutes on this 2-core machine
 (the bulk-fluid scenes, the stomatocytes, pear-l2-free) and are run by ``--full`` and by the slow
 tests. For each run the study reports the status, the energy identity
 ``dE/dt = -2 W`` (per output interval, relative; the dissipated energy is integrated as a state
@@ -21,7 +23,9 @@ TITLE = "Shipped relaxations (spline solver): energy identity and constraints"
 
 IDENTITY_TOLERANCE = 1e-6
 CONSTRAINT_TOLERANCE = 1e-10
-QUICK = ("pear-membrane",)
+QUICK = ("oblate-l2",)
+#: points of each run's relaxation curve kept in the results (for the figure)
+CURVE_POINTS = 200
 DEFAULT = ("oblate-l2", "oblate-membrane", "pear-l2", "pear-membrane")
 
 
@@ -70,7 +74,8 @@ def run_case(case: dict) -> dict:
     from spline_ref.relaxation import run
     from vesicle_common import driver
 
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, driver.options(
+            surfaces=False, plots=False, checkpoint_steps=10**9, checkpoint_seconds=1e12):
         s = run(case["scene"], out=Path(tmp), quiet=True)
         traj = Path(tmp) / "trajectory.npz"
         d = dict(np.load(traj)) if traj.exists() else {}
@@ -81,8 +86,28 @@ def run_case(case: dict) -> dict:
         out["identity_body"], out["identity_cumulative"], _ = driver.identity_errors(
             d["e"], d["dissipated"], driver.BODY_FLOOR)
     out["dissipation_roughness"] = roughness(W)
+    out["curve"] = relaxation_curve(d.get("times_s"), d.get("e"))
     out["seconds"] = s.get("seconds")
     return out
+
+
+def relaxation_curve(t, e, points=CURVE_POINTS):
+    """{"t_s": [...], "excess": [...], "e_inf": float}: the relative excess energy
+    (e - e_inf) / (e_0 - e_inf) at up to ``points`` output times (evenly thinned), e_inf as the
+    driver's fit takes it (:func:`vesicle_common.driver.asymptotic_energy`); None without a
+    trajectory."""
+    import numpy as np
+
+    from vesicle_common.driver import asymptotic_energy
+
+    if t is None or e is None or len(e) < 2:
+        return None
+    t, e = np.asarray(t, float), np.asarray(e, float)
+    e_inf, _ = asymptotic_energy(e)
+    ex = (e - e_inf) / (e[0] - e_inf) if e[0] != e_inf else np.zeros_like(e)
+    idx = np.unique(np.linspace(0, len(e) - 1, min(points, len(e))).round().astype(int))
+    return {"t_s": [float(x) for x in t[idx]], "excess": [float(x) for x in ex[idx]],
+            "e_inf": float(e_inf)}
 
 
 def _fmt(x, spec=".2e"):
@@ -92,10 +117,15 @@ def _fmt(x, spec=".2e"):
 def summarise(results, out) -> dict:
     import json
 
-    from verification.studies import write_csv
+    from verification.studies import split_failed, write_csv
 
     (out / "scenes.json").write_text(json.dumps(results, indent=1, default=str))
-    write_csv(out / "scenes.csv", results)
+    results, failed_claims = split_failed(results)
+    write_csv(out / "scenes.csv", [{k: v for k, v in r.items() if k != "curve"}
+                                   for r in results], columns=["scene", *KEYS, "identity_body",
+                                                               "identity_cumulative",
+                                                               "dissipation_roughness",
+                                                               "seconds"])
     rows = [[r["scene"], ",".join(r["dissipation"] or []), r["method"], r["elements"],
              r["degree"], r["status"], _fmt(r["final_energy"], ".10f"),
              _fmt(r["relaxation_time"], ".4e"), _fmt(r.get("identity_body")),
@@ -121,7 +151,19 @@ def summarise(results, out) -> dict:
             claims.append({"claim": f"{r['scene']}: area and volume errors after projection",
                            "measured": max(errs), "tolerance": CONSTRAINT_TOLERANCE,
                            "pass": bool(max(errs) <= CONSTRAINT_TOLERANCE)})
-    return {"figures": [],
+    claims += failed_claims
+    figures = []
+    if results:
+        _figure(results, out / "scenes.png")
+        figures.append({"file": "scenes.png", "data": "scenes.json", "caption": (
+            "Left: relative excess energy (e - e_inf) / (e_0 - e_inf) of each run against time "
+            "in units of its energy decay time tau_E (the driver's fit of log(e - e_inf) on "
+            "(e - e_inf)/(e_0 - e_inf) in [1e-6, 1e-2]; legend: tau_E in s); a single "
+            "exponential tail has slope -1 (dotted). Right: each run's energy-identity error "
+            f"(largest of per interval and cumulative; tolerance {IDENTITY_TOLERANCE:g}) and "
+            f"largest area or volume error after projection (tolerance "
+            f"{CONSTRAINT_TOLERANCE:g}); errors of exactly 0 are drawn at 1e-17.")})
+    return {"figures": figures,
             "tables": [{"caption": "Shipped scenes, spline solver (data: scenes.csv)",
                         "columns": ["scene", "dissipation", "method", "elements", "degree",
                                     "status", "final e", "tau_E [s]", "identity (body)",
@@ -135,3 +177,59 @@ def summarise(results, out) -> dict:
                         "output times (0: W decays monotonically, no spike). "
                         "Each run's plots (energy, dissipation, log(e - e_inf), meridians) are "
                         "written by `vesicle relax NAME --out DIR`."}
+
+
+def _figure(results, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.8),
+                                 gridspec_kw={"width_ratios": [1.3, 1]})
+    for r in results:
+        c, tau = r.get("curve"), r.get("relaxation_time")
+        if not c:
+            continue
+        t, ex = np.array(c["t_s"]), np.array(c["excess"])
+        ok = ex > 0
+        if tau:
+            ax.semilogy(t[ok] / tau, ex[ok], "-", lw=1.3,
+                        label=f"{r['scene']}: tau_E = {tau:.3g} s ({r['status']})")
+        else:
+            ax.plot([], [], " ", label=f"{r['scene']}: no tau_E fit ({r['status']})")
+    xs = np.linspace(0.0, ax.get_xlim()[1] if ax.lines else 1.0, 50)
+    ax.semilogy(xs, np.exp(-xs), "k:", lw=0.8, label="exp(-t / tau_E)")
+    ax.set_ylim(1e-9, 2.0)
+    ax.set_xlabel("t / tau_E (-)")
+    ax.set_ylabel("(e - e_inf) / (e_0 - e_inf) (-)")
+    ax.set_title("Relaxation of each run", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right")
+
+    names = [r["scene"] for r in results]
+    ident = [max([x for x in (r.get("identity_body"), r.get("identity_cumulative"))
+                  if x is not None] or [np.nan]) for r in results]
+    cons = [max([x for x in (r["area_error"], r["volume_error"]) if x is not None] or [np.nan])
+            for r in results]
+    y = np.arange(len(names))
+    floor = 1e-17
+    bx.barh(y - 0.2, np.maximum(np.nan_to_num(ident, nan=floor), floor), 0.4,
+            color="tab:blue", label="energy identity error (-)")
+    bx.barh(y + 0.2, np.maximum(np.nan_to_num(cons, nan=floor), floor), 0.4,
+            color="tab:orange", label="area / volume error (relative)")
+    bx.axvline(IDENTITY_TOLERANCE, color="tab:blue", ls="--", lw=1,
+               label=f"identity tolerance {IDENTITY_TOLERANCE:g}")
+    bx.axvline(CONSTRAINT_TOLERANCE, color="tab:orange", ls="--", lw=1,
+               label=f"constraint tolerance {CONSTRAINT_TOLERANCE:g}")
+    bx.set_xscale("log")
+    bx.set_xlim(floor / 2, 1e-3)
+    bx.set_yticks(y)
+    bx.set_yticklabels(names, fontsize=8)
+    bx.set_xlabel("error (dimensionless)")
+    bx.set_title("Energy identity and constraints", fontsize=10)
+    bx.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

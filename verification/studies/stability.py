@@ -221,8 +221,9 @@ def summarise(results, out) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from verification.studies import fitted_order, write_csv
+    from verification.studies import fitted_order, split_failed, write_csv
 
+    results, failed_claims = split_failed(results)
     eul = [r for r in results if r["kind"] == "euler"]
     cost = [r for r in results if r["kind"] == "cost"]
     figures, tables, claims = [], [], []
@@ -252,7 +253,9 @@ def summarise(results, out) -> dict:
                       f"{r['h_linear']:.4e}", f"{r['h_stable']:.4e}", f"{r['h_unstable']:.4e}",
                       r["time_unit"]] for r in rs]
         ax.plot([], [], "k:", label="2 / gamma_max (linear)")
-        ax.set(xlabel="elements N", ylabel="largest stable Euler step h [time unit]",
+        ax.set(xlabel="elements N",
+               ylabel="largest stable Euler step h\n(l2: mu_hat R0^4/kappa, membrane: "
+                      "mu R0^2/kappa)",
                title="explicit Euler at the sphere (degree 4)")
         ax.legend(fontsize=8)
         fig.tight_layout()
@@ -286,4 +289,4 @@ def summarise(results, out) -> dict:
         claims.append({"claim": "the implicit methods (bdf2, radau) relax the pear to 1e-6",
                        "measured": ", ".join(f"{r['method']}: {r['status']}" for r in ok),
                        "tolerance": None, "pass": all(r["status"] == "reached" for r in ok)})
-    return {"figures": figures, "tables": tables, "claims": claims}
+    return {"figures": figures, "tables": tables, "claims": claims + failed_claims}

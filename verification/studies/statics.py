@@ -124,8 +124,9 @@ def summarise(results, out) -> dict:
 
     import numpy as np
 
-    from verification.studies import fitted_order, write_csv
+    from verification.studies import fitted_order, split_failed, write_csv
 
+    results, failed_claims = split_failed(results)
     ref, series = _series(results)
     branches = [b for b, _, _ in SHAPES if b in ref]
     labels = [f"spline p={p}" for p in DEGREES] + ["fem"]
@@ -149,7 +150,8 @@ def summarise(results, out) -> dict:
         for r in rows:
             flat.append({"branch": branch, "solver": label, "elements": r["elements"],
                          "energy": r.get("energy", float("nan")),
-                         "e_reference": ref[branch]["energy"], "error": r["error"],
+                         "e_reference": ref.get(branch, {}).get("energy"),
+                         "error": r["error"],
                          "wall_seconds": r["wall"], "cpu_seconds": r["cpu"],
                          "converged": r.get("converged"),
                          "iterations": r.get("iterations", "")})
@@ -255,7 +257,7 @@ def summarise(results, out) -> dict:
                   and math.isfinite(fits[k]["order"])]
     if fem_orders:
         claims.append({"claim": "FEM (cubic Hermite) e converges at least with order 4 on "
-                                "prolate and oblate (smallest fitted order; measured ~5)",
+                                "prolate and oblate (smallest fitted order)",
                        "measured": round(min(fem_orders), 3), "tolerance": None,
                        "pass": bool(min(fem_orders) >= 4.0)})
     for branch in branches:
@@ -268,9 +270,17 @@ def summarise(results, out) -> dict:
                                "measured": float(f"{r['error']:.3e}"), "tolerance": 1e-8,
                                "pass": bool(r["error"] < 1e-8)})
     nconv = sum(1 for rows in series.values() for r in rows if not r.get("converged"))
+    unconv = sorted({f"{b} {lab} N={r['elements']}" for (b, lab), rows in series.items()
+                     for r in rows if not r.get("converged")})
     md = (f"Reference energies: " + ", ".join(f"{b} {ref[b]['energy']:.13f}" for b in branches)
           + f". {nconv} of {sum(len(r) for r in series.values())} solves did not converge "
-          "(plotted as gaps; the spline solver does not reach the stomatocyte below 16 elements).")
+          + (f"(plotted as gaps: {', '.join(unconv)})." if unconv else "."))
+    for b, _, _ in SHAPES:
+        if b not in ref and any(k[0] == b for k in series):
+            claims.append({"claim": f"{b}: the reference solve ran (without it no error of "
+                                    f"that shape is formed)", "measured": "missing",
+                           "tolerance": None, "pass": False})
+    claims += failed_claims
     return {"figures": figs,
             "tables": [{"caption": "Fitted orders (elements), finest converged resolution, and "
                                    "the cheapest solve (wall time) reaching |de| < 1e-6 and "
