@@ -146,9 +146,11 @@ class SingleLayer:
 
     @cached_property
     def near(self):
-        """Near-node layout: ``groups`` = [(offset, ref (nq, k), weight in reference units
-        (nq, k))] for the left neighbour, the two pieces of the own element split at the
-        target, and the right neighbour; plus the concatenated reference tables."""
+        """Near-node layout of every target q: four groups of k tanh-sinh nodes, the left
+        neighbour, the own element's pieces [0, xi_q] and [xi_q, 1] (split at the target), the
+        right neighbour. Returns ``offset`` (Nn,) the source element relative to the target's,
+        ``ref`` (nq, Nn) reference coordinates in the source element, ``wref`` (nq, Nn) weights
+        in reference units, ``k``; Nn = 4 k."""
         t, tc, w = self.ts
         xi = self.xi[:, None]
         k = t.size

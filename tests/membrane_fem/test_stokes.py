@@ -18,6 +18,8 @@ Galerkin eigenvalue error is the square of the cubic traction's approximation er
 quadrature-only errors (drag, harmonics) fall like h log h once the tanh-sinh error is below the
 far-field Gauss error, whose relative size per element pair is scale invariant.
 """
+import json
+
 import numpy as np
 import pytest
 
@@ -307,3 +309,15 @@ def test_reference_rate_bulk_formula():
         both = 1.0 / (1.0 / reference_rate(l, ("stokes",), 0.0)
                       + 1.0 / reference_rate(l, ("membrane",), 0.0))
         assert reference_rate(l, ("membrane", "stokes"), 0.0) == pytest.approx(both, rel=1e-14)
+
+
+def test_cli_modes_fem_stokes(capsys):
+    """``vesicle modes --solver fem --dissipation membrane,stokes`` gives modes()'s rates."""
+    from verification.cli import main
+
+    assert main(["modes", "--solver", "fem", "--dissipation", "membrane,stokes", "--tension",
+                 "2", "--lmax", "4", "--elements", "32", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["solver"] == "fem" and d["dissipation"] == ["membrane", "stokes"]
+    assert d["rates"] == modes(("membrane", "stokes"), 2.0, lmax=4, elements=32)["rates"]
+    assert max(d["relative_error"].values()) < 1e-4  # measured 2.1e-5 (h^4; 1e-6 at 192)
