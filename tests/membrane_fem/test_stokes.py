@@ -232,6 +232,34 @@ def test_translation_dissipation_is_stokes_drag():
     assert 3.5 < np.log2(errs[0] / errs[1]) < 4.5
 
 
+@pytest.mark.parametrize("a, b", [(2.0, 0.5), (0.3, 1.0)], ids=["prolate", "oblate"])
+def test_spheroid_axial_drag(a, b):
+    """Rigid axial translation of an exact spheroid (polar semi-axis a, equatorial b), the whole
+    D_st path (deflation included): U^T D_st U = F / U with Oberbeck's drag (Happel & Brenner
+    1965, section 4.30; Chwang & Wu, J. Fluid Mech. 67, 787 (1975)), e the eccentricity:
+    prolate F = 6 pi mu_b a U (8/3) e^3 / ((1 + e^2) ln((1+e)/(1-e)) - 2e), oblate
+    F = 8 pi mu_b b U e^3 / (e sqrt(1-e^2) - (1-2e^2) arcsin e) (both -> 6 pi mu_b R U as e -> 0;
+    the oblate one -> 16 mu_b b U, the broadside disk). Measured relative errors at 8, 16, 32
+    elements: prolate 2:0.5 2.1e-7, 1.2e-10, 4.3e-13; oblate 0.3:1 1.5e-7, 1.3e-10, 9.9e-13."""
+    def shape(u):
+        return (b * np.sin(np.pi * u), -a * np.cos(np.pi * u), b * np.pi * np.cos(np.pi * u),
+                a * np.pi * np.sin(np.pi * u))
+
+    if a > b:
+        e = np.sqrt(1.0 - (b / a) ** 2)
+        F = 6 * np.pi * a * (8.0 / 3.0) * e**3 / ((1 + e * e) * np.log((1 + e) / (1 - e)) - 2 * e)
+    else:
+        e = np.sqrt(1.0 - (a / b) ** 2)
+        F = 8 * np.pi * b * e**3 / (e * np.sqrt(1 - e * e) - (1 - 2 * e * e) * np.arcsin(e))
+    errs = []
+    for E in (8, 16):
+        curve = HermiteCurve(make_nodes(E))
+        U = np.zeros(curve.ndof)
+        U[curve.z_value] = 1.0
+        errs.append(abs(U @ st.bulk_damping(st.SingleLayer(curve), shape=shape) @ U / F - 1.0))
+    assert errs[1] < 1e-9 and errs[0] > 100 * errs[1]
+
+
 def test_single_layer_input_errors():
     with pytest.raises(ValueError):
         st.SingleLayer(HermiteCurve(make_nodes(2)))
