@@ -43,7 +43,11 @@ outer integral of the inner one, summed over all source elements, is smooth insi
 so the fixed outer Gauss rule converges algebraically under refinement. Every reference-
 coordinate table (Hermite values at targets and near nodes, pair lists, scatter indices)
 depends only on the mesh and is built once per :class:`SingleLayer` (:func:`single_layer`
-caches one per mesh). Limitation: two sheets of the surface closer than about one element
+caches one per mesh). The neighbour blocks are computed both ways (targets in e with sources in
+e + 1, and targets in e + 1 with sources in e) and A is symmetrised; taking one of them and its
+transpose instead (reciprocity) was measured worse: Galerkin eigenvalue error at 64 elements
+1.1e-10 against 1.5e-11, converging like h^4 instead of h^8 (the leading errors of the two
+rules cancel in the average) for no measurable saving. Limitation: two sheets of the surface closer than about one element
 length in space but far apart along the meridian (a tight neck) are integrated by the far Gauss
 rule without near-singular treatment.
 
