@@ -73,3 +73,46 @@ def asymmetry(offset: float, area_target: float = 4.0 * np.pi) -> Constraint:
     pear branch.
     """
     return Constraint("asymmetry", "zmoment", offset * area_target, +1.0)
+
+
+# --- coarse tension spaces of the local inextensibility ---------------------------------------------
+
+class CoarsePressureSpace:
+    """Continuous piecewise-quadratic tension on MACRO elements of ``coarsen`` consecutive mesh
+    elements (the same interface as :class:`membrane_fem.dynamics.PressureSpace`: ``psi``
+    (3, nelems, nqp) the values on each element's quadrature points, ``dofs`` (3, nelems) their
+    global indices, ``n`` the dimension, ``kind``).
+
+    Why: with the P2 tension on the velocity's own elements (2N + 1 constraints against about
+    2N tangential Hermite DOFs) the discrete local inextensibility fixes the node distribution
+    (the discrete energy is not reparametrisation invariant, its O(h^4) tangential force is
+    balanced by a non-uniform tension): the membrane flows stall above the discrete minimiser.
+    P1 (N + 1) unlocks them but approximates the tension poorly. This space has P1's count
+    (N/coarsen) * 2 + 1 with quadratic accuracy, like the spline solver's tension on every 2nd
+    knot (spline_ref.dynamics.PRESSURE_COARSENING; re-derived here for C0 quadratics on the
+    Hermite mesh). Macro element k covers mesh elements [k c, (k+1) c) (the last one takes the
+    remainder); its quadratic is the Lagrange interpolant in u on its end nodes and its
+    midpoint in u. Constants are in the space, so the global area is implied.
+    """
+
+    def __init__(self, curve, coarsen: int = 2):
+        coarsen = int(coarsen)
+        nel = curve.elements
+        if coarsen < 1 or coarsen > nel:
+            raise ValueError(f"tension coarsening must be in 1..{nel}, got {coarsen}")
+        self.kind = f"P2/{coarsen}"
+        nmac = max(1, nel // coarsen)
+        e = np.arange(nel)
+        mac = np.minimum(e // coarsen, nmac - 1)  # macro element of every element
+        starts = np.array([coarsen * k for k in range(nmac)] + [nel])
+        u0 = curve.nodes[starts[mac]]
+        u1 = curve.nodes[starts[mac + 1]]
+        xi = curve.basis.X[0]  # reference points of each element, (nqp,)
+        ua, ub = curve.nodes[e], curve.nodes[e + 1]
+        u = ua[:, None] + (ub - ua)[:, None] * xi[None, :]  # (nelems, nqp)
+        s = (u - u0[:, None]) / (u1 - u0)[:, None]  # macro reference coordinate in [0, 1]
+        self.psi = np.array([(1.0 - s) * (1.0 - 2.0 * s), s * (2.0 * s - 1.0),
+                             4.0 * s * (1.0 - s)])
+        self.dofs = np.array([mac, mac + 1, nmac + 1 + mac])
+        self.n = 2 * nmac + 1
+        self.coarsen = coarsen

@@ -16,18 +16,22 @@ SPLINE degree and is ignored here (degree 3 is fixed). ``elements`` defaults to 
 number; the initial equilibrium shapes come from :func:`membrane_fem.statics.equilibrium` on
 that many elements (its mesh, adapted for necked shapes, is kept for the flow).
 
-Mesh motion: ``mesh = "material"`` only: the DOFs move with the physical velocity. With the P2
-tension the area element of every element is then nearly conserved, which locks the node
-distribution of the initial shape into the final one (measured at 24 elements: oblate-membrane
-ends at e = 1 + 4.9e-6 instead of the discrete sphere's 1 + O(1e-10); pear-membrane and
-pear-membrane-free stall 2.6e-5 and 3.8e-5 above the spline's final energy; pear-membrane on
-48 elements finishes 2.0e-6 above the reference prolate's e: the locking falls like ~h^4, it
-is a discretisation error). ``mesh =
-"normal"`` (ALE, :func:`mesh_velocity`: DOFs move with V's normal velocity and a small
-tangential one) was tried and is refused: measured on oblate-membrane it stalls at
-e = 1 + 1.9e-5 (weight 1e-2) and 1 + 5.5e-5 (weight 1e-5) with energy identity errors 0.16 and
-0.25 (no Hermite field has exactly V's normal velocity and no tangential part, so the shape
-drifts from the physical one).
+Mesh motion. ``mesh = "material"``: the DOFs move with the physical velocity. ``mesh =
+"normal"`` (ALE, :func:`mesh_velocity`): the DOFs move with the physical velocity's normal part
+plus a tangential slip, constrained by G^T U = G^T V with G = [dE/dx, dS/dx, dV/dx] so that the
+mesh motion changes E, S and V at the physical rates: dE/dt = -2 W then holds exactly for the
+integrated state (the former ALE without it missed the identity by 0.16-0.25). The slip relaxes
+the node distribution toward arc lengths proportional to the node spacing
+(:func:`spacing_slip`, time :data:`MESH_RELAXATION_TIME`), the statics' parametrisation.
+
+Tension space and locking (local inextensibility). With the P2 tension on the velocity's own
+elements (2N + 1 constraints against about 2N tangential DOFs) the node distribution is locked:
+the discrete energy's O(h^4) tangential force is balanced by a non-uniform tension, and the
+membrane flows stall (24 elements: pear-membrane 2.6e-5 above the spline's final e with the
+material mesh, 1.4e-5 with the ALE mesh; both "stalled"). ``pressure = "P2/2"``
+(:class:`membrane_fem.constraints.CoarsePressureSpace`: P2 on pairs of elements) or "P1"
+unlock it (24 elements, ALE: finished, 3.5e-7 above the reference prolate; the FEM statics on
+24 elements is itself 2.5e-8 above it).
 
 Initial shapes (area normalised to 4 pi, centred so that z(0) + z(1) = 0): ``sphere``;
 ``ellipsoid`` r = sin t, z = -aspect cos t; ``mode`` r(theta) = 1 + amplitude P_l(cos theta) in
@@ -48,6 +52,7 @@ from vesicle_common import driver
 from vesicle_common.scenes import Scene, load
 
 from membrane_fem import functionals as fn
+from membrane_fem.constraints import CoarsePressureSpace
 from membrane_fem.dynamics import Flow, FlowOperator
 from membrane_fem.geometry import HermiteCurve, make_nodes
 from membrane_fem.statics import classify, shape_metrics
@@ -167,19 +172,81 @@ class Projection:
 # ------------------------------------------------------------------------------ mesh motion
 #: weight of the tangential mesh velocity against the normal mismatch (mesh = "normal")
 MESH_TANGENTIAL_WEIGHT = 1e-2
+#: relaxation time of the node distribution under the ALE slip (:func:`spacing_slip`), in the
+#: flow's reduced time unit; None: no slip (the mesh moves with the normal velocity only)
+MESH_RELAXATION_TIME = 1e-2
 
 
-def mesh_velocity(op, x, V, weight: float = MESH_TANGENTIAL_WEIGHT):
-    """ALE DOF velocity U (ndof,) for the physical velocity V (ndof,): on the free DOFs,
-    (Dn + weight Dt) U = Dn V with Dn = int (n . ) (n . ) dS and Dt = int (t . ) (t . ) dS."""
+def keep_gradients(op, x, q=None) -> np.ndarray:
+    """(ndof, 3): dE/dx, dS/dx, dV/dx at x (``op`` a FlowOperator: its tabulation and c0), the
+    functionals whose rates the ALE mesh motion shares with the physical one
+    (:func:`mesh_velocity`)."""
+    q = op.curve.jet(x) if q is None else q
+    v = fn.Jet1.variables(q)
+    return np.array([op.tab.vector(fn.energy_density(v, c0=op.flow.c0).g),
+                     op.tab.vector(fn.area_density(v).g),
+                     op.tab.vector(fn.volume_density(v).g)]).T
+
+
+def spacing_slip(op, x, q=None, time: float = None) -> np.ndarray:
+    """Tangential mesh velocity T (nelems, nqp) that relaxes the node distribution toward arc
+    lengths proportional to the node spacing in u (s(u_k) = u_k at every node k, the
+    statics' node-spacing parametrisation, :mod:`membrane_fem.statics`): at node k the arc
+    length from the south pole S_k should be L u_k (L the meridian's length); T is the nodal
+    mismatch (L u_k - S_k) / ``time`` interpolated linearly on each element (zero at the poles).
+    ``time`` in the flow's reduced time unit (default :data:`MESH_RELAXATION_TIME`)."""
+    time = MESH_RELAXATION_TIME if time is None else time
+    q = op.curve.jet(x) if q is None else q
+    a = np.sqrt(q[1] ** 2 + q[4] ** 2)
+    le = np.sum(a * op.tab.dx, axis=1)  # (nelems,) element arc lengths
+    S = np.concatenate([[0.0], np.cumsum(le)])
+    mismatch = S[-1] * op.curve.nodes - S
+    mismatch[[0, -1]] = 0.0
+    xi = op.curve.basis.X[0]
+    return (mismatch[:-1, None] * (1.0 - xi)[None, :] + mismatch[1:, None] * xi[None, :]) / time
+
+
+def mesh_velocity(op, x, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None, slip=None):
+    """ALE DOF velocity U (ndof,) for the physical velocity V (ndof,).
+
+    U minimises (1/2) int ((U - V) . n)^2 dS + (weight/2) int (U . t - T)^2 dS over the free
+    DOFs (pole regularity built in), T = ``slip`` (nelems, nqp) a target tangential velocity
+    (default 0; :func:`spacing_slip`), subject to G^T U = G^T V, G = ``keep`` (ndof, k)
+    (default: none). With G = [dE/dx, dS/dx, dV/dx] (:func:`keep_gradients`) the mesh motion
+    changes E, S and V at the rates of the physical motion, so dE/dt = dE/dx . U = dE/dx . V =
+    -2 W holds exactly for the integrated (mesh) state, and area and volume are kept to first
+    order, whatever the slip. The KKT system [[A, G], [G^T, 0]] [U; nu] = [Dn V + weight b;
+    G^T V], A = Dn + weight Dt, Dn = int (n .)(n .) dS, Dt = int (t .)(t .) dS
+    (:func:`membrane_fem.dissipation.l2_coefficients`), b = int T (t .) dS, is solved with a
+    symmetric diagonal equilibration (slope DOFs scale like h)."""
     from membrane_fem.dissipation import l2_coefficients
 
     q = op.curve.jet(x)
     fr = op.curve.free
-    A = op.tab.matrix(l2_coefficients(q, 1.0, weight))[np.ix_(fr, fr)]
     Dn = op.tab.matrix(l2_coefficients(q, 1.0, 0.0))[np.ix_(fr, fr)]
+    A = Dn + weight * op.tab.matrix(l2_coefficients(q, 0.0, 1.0))[np.ix_(fr, fr)]
+    G = np.zeros((fr.size, 0)) if keep is None else np.asarray(keep)[fr].reshape(fr.size, -1)
+    n, m = G.shape
+    b = Dn @ V[fr]
+    if slip is not None:
+        r, dr, dz = q[0], q[1], q[4]
+        w = 2.0 * np.pi * r * slip  # T dS / (a du) times a: T (t . ) dS = T (r', z') 2 pi r du
+        Gs = np.zeros((6,) + r.shape)
+        Gs[0], Gs[3] = w * dr, w * dz
+        b = b + weight * op.tab.vector(Gs)[fr]
+    s = np.empty(n + m)
+    s[:n] = 1.0 / np.sqrt(np.diag(A))
+    if m:
+        s[n:] = 1.0 / np.linalg.norm(s[:n, None] * G, axis=0)
+    K = np.zeros((n + m, n + m))
+    K[:n, :n] = A
+    K[:n, n:] = G
+    K[n:, :n] = G.T
+    K *= s[:, None] * s[None, :]
+    rhs = s * np.concatenate([b, G.T @ V[fr]])
+    sol = s * np.linalg.solve(K, rhs)
     U = np.zeros_like(V)
-    U[fr] = np.linalg.solve(A, Dn @ V[fr])
+    U[fr] = sol[:n]
     return U
 
 
@@ -194,32 +261,55 @@ def stationarity_residual(curve: HermiteCurve, x, c0: float, volume: bool) -> fl
     return float(np.linalg.norm(gE + G @ lam))
 
 
+def _check_stokes():
+    """ValueError (one line) unless membrane_fem.dynamics runs the bulk fluid: it must name
+    "stokes" in its DISSIPATIONS and build a FlowOperator with it (probed on a 4-element
+    sphere, before the statics of the initial shape are spent)."""
+    from membrane_fem import dynamics
+
+    if "stokes" not in getattr(dynamics, "DISSIPATIONS", ()):
+        raise ValueError("the bulk fluid (stokes) is not available in membrane_fem "
+                         "(membrane_fem.dynamics.DISSIPATIONS does not name it): use the "
+                         "spline solver")
+    probe = HermiteCurve(make_nodes(4))
+    try:
+        FlowOperator(probe, Flow(dissipation=("stokes",), volume=True))
+    except (ValueError, NotImplementedError, ImportError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ValueError(msg if "stokes" in msg else
+                         f"the bulk fluid (stokes) is not available in membrane_fem: {msg}") \
+            from exc
+
+
 class FemModel:
     """The FEM flow of a scene, in the form :func:`vesicle_common.driver.run` integrates."""
 
     solver = "fem"
 
-    def __init__(self, sc: Scene, elements: int | None = None, pressure: str | None = None):
-        if sc.discretization.mesh != "material":
+    def __init__(self, sc: Scene, elements: int | None = None, pressure: str | None = None,
+                 mesh_time="default"):
+        if sc.discretization.mesh not in ("material", "normal"):
             raise ValueError(f"[discretization] mesh = {sc.discretization.mesh!r} is not "
-                             f"supported by the fem solver (only \"material\"; see "
-                             f"membrane_fem.relaxation)")
+                             f"supported by the fem solver (\"material\" or \"normal\")")
         if "stokes" in sc.physics.dissipation:
-            raise ValueError("the bulk fluid (stokes) is not implemented in membrane_fem: "
-                             "use the spline solver")
+            _check_stokes()
         self.scene = sc
         self.c0 = sc.physics.c0
         self.volume = sc.physics.constrain_volume
         self.curve, x0, self.info = initial_curve(sc, elements)
+        coarse = pressure is not None and pressure.startswith("P2/")
         self.flow = Flow(dissipation=tuple(sc.physics.dissipation), c0=self.c0,
                          volume=self.volume, **reduced_viscosities(sc),
-                         **({} if pressure is None else {"pressure": pressure}))
+                         **({} if pressure is None or coarse else {"pressure": pressure}))
         self.op = FlowOperator(self.curve, self.flow)
+        if coarse and self.op.pressure is not None:
+            self.op.pressure = CoarsePressureSpace(self.curve, int(pressure[3:]))
         self.resolution = {"elements": self.curve.elements, "degree": 3,
                            "pressure_space": self.op.pressure.kind if self.op.pressure else None,
                            "mesh": sc.discretization.mesh}
         self.ale = sc.discretization.mesh == "normal"
         self.mesh_weight = MESH_TANGENTIAL_WEIGHT
+        self.mesh_time = MESH_RELAXATION_TIME if mesh_time == "default" else mesh_time
         self.y0 = None if x0 is None else x0[self.curve.free]
         if x0 is not None:
             self.V_init = fn.volume(self.curve, x0)
@@ -232,7 +322,10 @@ class FemModel:
         x = self.x(y)
         xdot, _, W = self.op.velocity(x)
         if self.ale:
-            xdot = mesh_velocity(self.op, x, xdot, self.mesh_weight)
+            slip = None if self.mesh_time is None else spacing_slip(self.op, x,
+                                                                     time=self.mesh_time)
+            xdot = mesh_velocity(self.op, x, xdot, self.mesh_weight,
+                                 keep=keep_gradients(self.op, x), slip=slip)
         return xdot[self.curve.free], W
 
     def project(self, y):
@@ -265,11 +358,11 @@ class FemModel:
         return {"nodes": self.curve.nodes, "degree": 3}
 
 
-def run(scene, out=None, quiet=False, elements=None, pressure=None) -> dict:
+def run(scene, out=None, quiet=False, elements=None, pressure=None, mesh_time="default") -> dict:
     """Relax ``scene`` (a Scene, a TOML path or a shipped scene name) on ``elements`` Hermite
     elements (default: the scene's); write the trajectory and summary to ``out`` (default
     runs/<name>; ``out=False``: nothing); return the summary dict (:mod:`vesicle_common.driver`).
     ValueError for an invalid scene."""
     sc = load(scene)
     with threadpool_limits(limits=1, user_api="blas"):
-        return driver.run(FemModel(sc, elements, pressure), sc, out, quiet)
+        return driver.run(FemModel(sc, elements, pressure, mesh_time), sc, out, quiet)

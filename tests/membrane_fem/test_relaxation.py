@@ -80,14 +80,25 @@ def test_model_interface_and_projection():
     assert ydot.shape == m.y0.shape and W == pytest.approx(o["W"], rel=1e-12)
 
 
-def test_refuses_the_ale_mesh_option():
+def test_refuses_an_unknown_mesh_option():
     text = MODE_SCENE.format(diss="l2", until=1e-3, every=1e-4, amp=0.01, n=12).replace(
-        "elements = 12", "elements = 12\nmesh = \"normal\"")
-    with pytest.raises(ValueError, match="mesh"):
+        "elements = 12", "elements = 12\nmesh = \"spring\"")
+    with pytest.raises(ValueError):
         FemModel(loads(text))
 
 
-def test_refuses_the_bulk_fluid():
+def _fem_stokes_available():
+    from membrane_fem.relaxation import _check_stokes
+
+    try:
+        _check_stokes()
+    except ValueError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(_fem_stokes_available(), reason="membrane_fem runs the bulk fluid")
+def test_refuses_the_bulk_fluid_while_membrane_fem_has_none():
     text = MODE_SCENE.format(diss="stokes", until=1e-3, every=1e-4, amp=0.01, n=12)
     with pytest.raises(ValueError, match="stokes"):
         FemModel(loads(text.replace("constrain_volume = false", "constrain_volume = true")))

@@ -1,0 +1,114 @@
+"""The FEM's ALE mesh motion (``[discretization] mesh = "normal"``): the keep constraint makes the
+mesh motion change E, S and V at the physical rates (so the energy identity holds for the mesh
+state), the node-spacing slip is energy neutral and relaxes the node distribution, and the coarse
+tension space is a partition of unity with P1's dimension."""
+import numpy as np
+import pytest
+
+from membrane_fem.constraints import CoarsePressureSpace
+from membrane_fem.geometry import HermiteCurve, make_nodes
+from membrane_fem.relaxation import (FemModel, keep_gradients, mesh_velocity, run,
+                                     spacing_slip)
+from vesicle_common.scenes import loads
+
+MODE_SCENE = """
+name = "fem-ale-mode-{diss}"
+[initial]
+shape = "mode"
+l = 2
+amplitude = {amp}
+[material]
+kappa = 1e-19
+membrane_viscosity = 5e-9
+l2_friction = 1e3
+radius = 1e-6
+[physics]
+dissipation = ["{diss}"]
+constrain_volume = false
+[discretization]
+elements = {n}
+[integrator]
+method = "radau"
+rtol = 1e-8
+atol = 1e-11
+until = {until}
+[output]
+every = {every}
+"""
+
+
+def _model(n=12, diss="membrane", amp=0.05, pressure=None):
+    text = MODE_SCENE.format(diss=diss, until=3e-2, every=1e-3, amp=amp, n=n).replace(
+        f"elements = {n}", f"elements = {n}\nmesh = \"normal\"")
+    return FemModel(loads(text), pressure=pressure)
+
+
+@pytest.mark.parametrize("diss", ["l2", "membrane"])
+def test_keep_constraint_gives_the_physical_rates(diss):
+    m = _model(diss=diss)
+    x = m.x(m.y0)
+    V, _, W = m.op.velocity(x)
+    G = keep_gradients(m.op, x)
+    for slip in (None, spacing_slip(m.op, x)):
+        U = mesh_velocity(m.op, x, V, keep=G, slip=slip)
+        assert np.allclose(G.T @ U, G.T @ V, rtol=1e-10, atol=1e-12 * np.abs(G.T @ V).max())
+        # dE/dt along the mesh motion = -2 W
+        assert G[:, 0] @ U == pytest.approx(-2.0 * W, rel=1e-9)
+        assert not np.allclose(U, V)  # the mesh does not follow the material
+
+
+def test_spacing_slip_vanishes_on_arc_length_nodes_and_relaxes_a_skewed_mesh():
+    """T = 0 when the element arc lengths are proportional to the u spacing (the sphere
+    interpolant r = sin(pi u), z = -cos(pi u) on uniform nodes); on skewed nodes T moves the
+    mesh toward that distribution (it reduces sum_k (S_k - L u_k)^2 to first order)."""
+    from membrane_fem.dynamics import Flow, FlowOperator, unit_sphere
+
+    curve = HermiteCurve(make_nodes(16))
+    op = FlowOperator(curve, Flow(dissipation=("l2",)))
+    x = unit_sphere(curve)
+    assert np.abs(spacing_slip(op, x, time=1.0)).max() < 1e-4  # interpolation error only
+    skew = curve  # the unit sphere with arc length pi g(u), g(u) = u - 0.3 sin(2 pi u) / (2 pi)
+
+    def sphere(u):
+        th = np.pi * (u - 0.3 * np.sin(2 * np.pi * u) / (2 * np.pi))
+        dth = np.pi * (1.0 - 0.3 * np.cos(2 * np.pi * u))
+        return np.sin(th), -np.cos(th), np.cos(th) * dth, np.sin(th) * dth
+
+    x = skew.interpolate(sphere)
+    T = spacing_slip(op, x, time=1.0)
+    assert np.abs(T).max() > 1e-2
+    V = np.zeros(skew.ndof)
+    U = mesh_velocity(op, x, V, keep=keep_gradients(op, x), slip=T)
+
+    def mismatch(y):
+        q = skew.jet(y)
+        le = np.sum(np.sqrt(q[1] ** 2 + q[4] ** 2) * op.tab.dx, axis=1)
+        S = np.concatenate([[0.0], np.cumsum(le)])
+        return np.sum((S - S[-1] * skew.nodes) ** 2)
+
+    eps = 1e-4
+    assert mismatch(x + eps * U) < mismatch(x)
+
+
+def test_coarse_pressure_space_is_a_partition_of_unity_with_p1_dimension():
+    curve = HermiteCurve(make_nodes(10, grading=0.3))
+    for c, n in ((1, 21), (2, 11), (3, 7)):
+        ps = CoarsePressureSpace(curve, c)
+        assert ps.n == n and ps.dofs.max() == n - 1
+        assert np.allclose(ps.psi.sum(axis=0), 1.0)
+    with pytest.raises(ValueError):
+        CoarsePressureSpace(curve, 11)
+
+
+def test_ale_membrane_mode_energy_identity():
+    """Sphere + 0.05 P_2 under membrane viscosity, 8 elements, ALE mesh with the keep
+    constraint and the node-spacing slip, to t = 1e-2 s (0.2 tau). Measured: identity 6.9e-10
+    per interval (body, 20 intervals), cumulative 5.2e-11 (12 elements to 3e-2 s: 7.2e-9,
+    1.3e-10); without the keep constraint (the former ALE) 0.16-0.25 on oblate-membrane."""
+    text = MODE_SCENE.format(diss="membrane", until=1e-2, every=5e-4, amp=0.05, n=8).replace(
+        "elements = 8", "elements = 8\nmesh = \"normal\"")
+    s = run(loads(text), out=False, quiet=True)
+    assert s["status"] == "finished" and s["mesh"] == "normal"
+    assert s["energy_identity_error_body"] < 5e-9
+    assert s["energy_identity_error_cumulative"] < 5e-10
+    assert s["area_error"] < 1e-14
