@@ -59,8 +59,9 @@ from membrane_fem.geometry import DEFAULT_INTORDER, HermiteCurve, make_nodes
 
 PRESSURE_SPACES = ("P0", "P1", "P2")
 DEFAULT_PRESSURE = "P2"
-#: default elements of :func:`modes`: measured (test_dynamics) to give every rate l = 2..8 to
-#: 1e-6 relative; L2 rates converge like h^6, those with local inextensibility like h^4
+#: default elements of :func:`modes`: measured (test_dynamics, test_stokes) to give every rate
+#: l = 2..8 to 1e-6 relative; L2 rates converge like h^6, those with local inextensibility
+#: (membrane, stokes, both) like h^4 (stokes at 192: 3.6e-7)
 DEFAULT_MODE_ELEMENTS = {"l2": 64, "local": 192}
 DISSIPATIONS = ("l2", "membrane", "stokes")
 
