@@ -336,7 +336,7 @@ def single_layer(curve: HermiteCurve) -> SingleLayer:
     """The :class:`SingleLayer` of ``curve``'s mesh (default rules), built once per mesh."""
     key = (curve.nodes.tobytes(), curve.ndof)
     if key not in _LAYERS:
-        if len(_LAYERS) > 16:
+        if len(_LAYERS) >= 8:  # ~15 MB of tables each at 192 elements
             _LAYERS.clear()
         _LAYERS[key] = SingleLayer(curve)
     return _LAYERS[key]
