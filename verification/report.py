@@ -351,6 +351,9 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
             sections.append(sec)
             if name == NAME and sec["tables"]:
                 _print_table(sec["tables"][0])
+            if len(sections) < len(names):     # a long run leaves what it has done so far
+                _write_partial(out_root, level, mode, t_start, load_start, serial, sections,
+                               len(names))
     wall = time.perf_counter() - t_start
     head = header_info(level, wall, mode)
     head["load"] = f"at start {load_start}, at end {head['load']} (1, 5, 15 min averages)"
@@ -365,8 +368,10 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
         if browser is None:
             shot = {"status": "skipped", "message": "screenshot skipped: chromium not found"}
         else:
+            t_shot = time.perf_counter()
             shot = shotmod.check(out_root / "index.html", out_root / "screenshot.png",
                                  browser=browser)
+            shot["seconds"] = time.perf_counter() - t_shot
         if not quiet or shot["status"] == "failed":
             print(shot["message"], file=sys.stderr)
 
@@ -387,11 +392,28 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
         for c in s["claims"]:
             if not c["pass"]:
                 print(f"  FAIL [{s['name']}] {c['claim']}: measured {c['measured']}")
-    print(f"wall time {wall:.1f} s; report in {out_root.resolve()}/index.html")
+    total = time.perf_counter() - t_start
+    print(f"wall time {wall:.1f} s (sections), {total:.1f} s with the screenshot and files; "
+          f"load average {_load()}; report in {out_root.resolve()}/index.html")
     return 0 if (ok or not strict) else 1
 
 
 
+
+
+def _write_partial(out_root, level, mode, t_start, load_start, serial, sections, total):
+    """summary.md and results.json of the sections done so far, verdict INCOMPLETE (the
+    complete report overwrites them)."""
+    head = header_info(level, time.perf_counter() - t_start, mode)
+    head["load"] = f"at start {load_start}, now {head['load']} (1, 5, 15 min averages)"
+    head["section_times"] = SECTION_TIMES_SERIAL if serial else SECTION_TIMES
+    verdict = f"INCOMPLETE ({len(sections)} of {total} sections done)"
+    shot = {"status": "skipped", "message": "not yet taken (the report is incomplete)"}
+    _write_summary(out_root / "summary.md", head, sections, shot, verdict)
+    with open(out_root / "results.json", "w") as fh:
+        json.dump({"header": head, "verdict": verdict, "screenshot": shot,
+                   "tolerance_equilibrium": TOLERANCE, "sections": sections}, fh, indent=1,
+                  default=json_default)
 
 
 def _md_cell(x):

@@ -19,7 +19,7 @@ def cheap(tmp_path_factory):
 
 def test_asymptotic_slopes(cheap):
     """Measured on these six cases (16 elements, degree 4): 2.0084 (1e-3..1e-2 l) and 2.9982
-    (1e2..1e3 l), R_c = 0.480 l; the quick level (27 cases) gives 2.0081, 2.9982, 0.479 l."""
+    (1e2..1e3 l), R_c = 0.480 l (the quick level has the same points in its fit windows)."""
     _, summary, _ = cheap
     lo, hi, rc = summary["claims"]
     assert lo["pass"] and abs(lo["measured"] - 2) < C.SLOPE_TOL

@@ -44,3 +44,31 @@ def test_figure_written(cheap):
 def test_impossible_resolution_is_data():
     r = rates.run_case({"solver": "spline", "dissipation": "l2", "degree": 3, "elements": 4})
     assert r["ok"] is False and "elements" in r["message"] and math.isnan(r["error"])
+
+
+def test_regular_fit_stops_at_an_irregular_step():
+    """Synthetic: err = N^-8 with a dip at N = 64 (the local order 48 -> 64 falls to 2)."""
+    n = [16, 24, 32, 48, 64]
+    e = [x**-8.0 for x in n[:4]] + [48.0**-8 * (48 / 64) ** 2]
+    f = rates.regular_fit(n, e, floor=0.0, min_local=7.0)
+    assert f["range"] == (24, 48) and abs(f["order"] - 8.0) < 1e-9
+    assert [(a, b) for a, b, _, _ in f["irregular_beyond"]] == [(48, 64)]
+    assert abs(f["irregular_beyond"][0][3] - 2.0) < 1e-9
+    g = rates.regular_fit(n, e, floor=0.0)            # FEM: the finest three, no regularity test
+    assert g["range"] == (32, 64) and not g["irregular_beyond"]
+
+
+def test_stokes_degree5_irregular_step_is_shown(tmp_path):
+    """Bulk fluid, degree 5: measured max errors 1.13e-5, 4.57e-7, 1.08e-8, 4.84e-9 at 24, 32,
+    48, 64 elements; the l = 8 error changes sign between 48 (+1.08e-8) and 64 (-4.84e-9), so
+    the step 48 -> 64 has local order 2.78 and the order (9.98) is fitted on 24-48."""
+    cases = [{"solver": "spline", "dissipation": "stokes", "degree": 5, "elements": n}
+             for n in (24, 32, 48, 64)]
+    results = [rates.run_case(c) for c in cases]
+    s = rates.summarise(results, tmp_path)
+    (claim,) = s["claims"]
+    assert claim["pass"] and "N = 24-48" in claim["claim"]
+    assert abs(claim["measured"] - 9.98) < 0.05
+    (row,) = s["tables"][0]["rows"]
+    assert row[5] == "24-48" and row[6].startswith("48->64: 2.7") and row[7] >= 1
+    assert "48->64" in s["markdown"] and "l=8 at N=64" in s["markdown"]

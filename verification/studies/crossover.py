@@ -55,7 +55,9 @@ SEED_RANGE = (0.05, 50.0)
 #: claimed tolerance on the fitted asymptotic slopes
 SLOPE_TOL = 0.05
 
-_RES = {"quick": (16, 4, 25), "default": (32, 5, 37), "full": (48, 5, 49)}
+#: (elements, degree, log-spaced ratios over 1e-3..1e3) per level; quick: half a decade apart
+#: (three points in each asymptotic fit window)
+_RES = {"quick": (16, 4, 13), "default": (32, 5, 37), "full": (48, 5, 49)}
 
 
 def cases(level: str) -> list[dict]:

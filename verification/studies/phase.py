@@ -30,9 +30,17 @@ JUNCTION_TOLERANCE = 1e-4
 V_STOP = 0.45
 
 
+#: quick: the traces stop at this v (every special point lies above 0.50; the oblate's poles
+#: touch at v = 0.5027)
+V_STOP_QUICK = 0.5
+
+
 def cases(level: str) -> list[dict]:
-    """Same cases at every level (the whole diagram takes ~15 s of one core)."""
-    return ([{"part": "trace", "branch": b} for b in ("prolate", "oblate", "stomatocyte")]
+    """The same cases at every level (the whole diagram takes ~15 s of one core, 60 s at load
+    14), but quick stops the traces at V_STOP_QUICK instead of V_STOP."""
+    v_stop = V_STOP_QUICK if level == "quick" else V_STOP
+    return ([{"part": "trace", "branch": b, "v_stop": v_stop}
+             for b in ("prolate", "oblate", "stomatocyte")]
             + [{"part": "crossing", "pair": "prolate/oblate", "bracket": [0.6, 0.7]},
                {"part": "crossing", "pair": "oblate/stomatocyte", "bracket": [0.56, 0.63]}])
 
@@ -63,7 +71,7 @@ def run_case(case: dict) -> dict:
                    sbl91=pd.SBL91[case["pair"]])
     else:
         branch = case["branch"]
-        rows, reason = pd.trace(branch, v_stop=V_STOP)
+        rows, reason = pd.trace(branch, v_stop=case.get("v_stop", V_STOP))
         extra = {}
         if branch == "oblate":
             touch = pd.oblate_poles_touch(rows)

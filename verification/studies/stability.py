@@ -42,8 +42,9 @@ COST_METHODS = ("euler", "rk4", "rk23", "rk45", "cash-karp", "dop853", "bdf2", "
 COST_TARGET = 1e-6
 _COST_BUDGET = {"quick": 10.0, "default": 30.0, "full": 150.0}
 #: the methods of the cost table per level (every method at full: the explicit ones take their
-#: whole budget, benchmarks/bench_integrators.py prints the full table)
-_COST_METHODS = {"quick": ("bdf2",), "default": ("rk45", "bdf2", "radau"), "full": None}
+#: whole budget, benchmarks/bench_integrators.py prints the full table). None at quick: the
+#: pear's initial statics alone takes 34 s at load 14 (11 s CPU)
+_COST_METHODS = {"quick": (), "default": ("rk45", "bdf2", "radau"), "full": None}
 #: the fitted power must lie within this of 4 (fourth-order operator)
 POWER_TOLERANCE = 0.3
 
@@ -51,7 +52,7 @@ POWER_TOLERANCE = 0.3
 def cases(level: str) -> list[dict]:
     out = [{"kind": "euler", "dissipation": d, "elements": n, "degree": EULER_DEGREE}
            for d in EULER_DISSIPATIONS for n in _EULER_ELEMENTS[level]]
-    methods = _COST_METHODS[level] or COST_METHODS
+    methods = COST_METHODS if _COST_METHODS[level] is None else _COST_METHODS[level]
     out += [{"kind": "cost", "method": m, "budget": _COST_BUDGET[level]} for m in methods]
     return out
 

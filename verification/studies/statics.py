@@ -26,6 +26,8 @@ SHAPES = (("prolate", 0.8, 0.0), ("oblate", 0.7, 0.0), ("stomatocyte", 0.55, 0.0
 DEGREES = (3, 4, 5)
 #: errors below this are at the reference's accuracy (1e-13) and are not fitted
 ERROR_FLOOR = 1e-11
+#: timed solves per case (the best is kept; fewer when they take over 1 s; quick: one)
+REPEAT = 3
 #: a work-precision slope is fitted only when the times of a series span this factor
 TIME_SPAN = 3.0
 #: the fitted spline orders must reach the a-priori order 2(p-1) less this slack for the noise of
@@ -49,6 +51,8 @@ def cases(level: str) -> list[dict]:
     out = []
     for branch, v, c0 in shapes:
         base = {"branch": branch, "v": v, "c0": c0}
+        if level == "quick":
+            base["repeat"] = 1          # one timed solve per case (default: up to REPEAT)
         out.append({"solver": "reference", **base})
         spl = lad["stomatocyte"] if branch == "stomatocyte" else lad["spline"]
         fem = lad["fem_st"] if branch == "stomatocyte" else lad["fem"]
@@ -75,7 +79,7 @@ def run_case(case: dict) -> dict:
     kwargs = {k: case[k] for k in ("elements", "degree") if k in case}
     best, best_cpu, total, res = float("inf"), float("inf"), 0.0, None
     out = dict(case)
-    for _ in range(3):
+    for _ in range(case.get("repeat", REPEAT)):
         t0, c0 = time.perf_counter(), time.process_time()
         try:
             res = solve(case["v"], case["c0"], case["branch"], **kwargs)
@@ -165,6 +169,7 @@ def summarise(results, out) -> dict:
 
     colours = {"spline p=3": "tab:blue", "spline p=4": "tab:green", "spline p=5": "tab:purple",
                "fem": "tab:orange"}
+    repeats = max((r.get("repeat", REPEAT) for r in results), default=REPEAT)
     figs = []
     for kind, xlabel in (("elements", "elements N (number of mesh intervals)"),
                          ("wall", "wall time of one solve (s)"),
@@ -217,7 +222,8 @@ def summarise(results, out) -> dict:
         figs.append({"file": f"{name}.png", "data": "statics_convergence.csv", "caption": (
             "e error against the number of elements; the legend gives the fitted order "
             "(least squares, finest three points above the floor)." if kind == "elements" else
-            "Work-precision: e error against the best wall time of up to three solves (on one "
+            f"Work-precision: e error against the best wall time of up to {repeats} solve(s) "
+            "(on one "
             "sweep worker, the other busy; other load on the machine shows up here, see the "
             "load average in the header); the legend gives the fitted slope of log error "
             "against log time (finest three points; not fitted when the times span less than "
