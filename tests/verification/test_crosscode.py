@@ -36,10 +36,36 @@ def test_fem_and_spline_rates_agree(dissipation):
 
 def test_cases_and_summary(tmp_path):
     assert any(c["kind"] == "scene" for c in cc.cases("default"))
-    r = cc.run_case({"kind": "rates", "dissipation": ["stokes"], "tension": 0.0})
-    assert r["fem"] is None
+    # a rate case the FEM does not run: reported as "not built", no claim
+    r = {"kind": "rates", "dissipation": ["stokes"], "tension": 0.0, "fem": None,
+         "difference": None, "spline": {"rates": {"2": 1.0}, "elements": 48, "degree": 5,
+                                        "error_vs_reference": 1e-8}}
     out = cc.summarise([r], tmp_path)
     assert (tmp_path / "crosscode_distance.png").exists() and out["tables"]
+    assert out["tables"][0]["rows"][0][-1] == "not built" and not out["claims"]
+
+
+def test_a_skipped_pair_is_a_failed_claim_not_a_crash(tmp_path):
+    """A pair the FEM cannot run (e.g. stokes before membrane_fem had the bulk fluid) is
+    reported: a table row and a failing claim with the reason."""
+    skipped = {"kind": "scene", "scene": "pear-stokes", "fem_elements": None,
+               "spline_elements": None, "skipped": "not run: no bulk fluid",
+               "spline": cc._summary_keys({"status": "not run (FEM skipped)"}),
+               "fem": cc._summary_keys({"status": "not run: no bulk fluid"}),
+               "seconds": {"spline": 0.0, "fem": 0.0}, "tau_difference": None,
+               "energy_difference": None, "max_distance": None}
+    out = cc.summarise([skipped], tmp_path)
+    claims = [c for c in out["claims"] if "pear-stokes" in c["claim"]]
+    assert len(claims) == 1 and not claims[0]["pass"] and "bulk" in claims[0]["measured"]
+    assert out["tables"][-1]["rows"][0][0] == "pear-stokes"
+
+
+def test_default_cases_use_the_ale_mesh_and_coarse_tension_for_membrane_scenes():
+    full = cc.cases("full")
+    for c in full:
+        if c["kind"] == "scene" and "membrane" in c["scene"]:
+            assert c["fem_mesh"] == "normal" and c["fem_pressure"] == "P2/2"
+    assert any(c.get("spline_elements") == 48 for c in cc.cases("default"))
 
 
 @pytest.mark.slow

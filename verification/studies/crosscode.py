@@ -1,9 +1,15 @@
 """Cross-code check: the spline and the FEM solvers run the same relaxations and the same modes.
 
-Scene cases: each shipped scene (``vesicle_common/scene_files``) is relaxed by
-``spline_ref.relaxation.run`` and ``membrane_fem.relaxation.run`` (the scene's own resolution, or
-``spline_elements`` spans of the scene's degree and ``fem_elements`` Hermite elements; "full"
-adds every scene at 48 and 48), each writing its trajectory to a temporary directory. Compared:
+Scene cases: a shipped scene (``vesicle_common/scene_files``) relaxed by
+``spline_ref.relaxation.run`` and ``membrane_fem.relaxation.run`` (the scene's own resolution,
+or ``spline_elements`` spans of the scene's degree and ``fem_elements`` Hermite elements), each
+writing its trajectory to a temporary directory. Under local inextensibility the FEM runs with
+the ALE mesh and the coarse P2/2 tension (:func:`fem_settings`; the P2 tension on the
+velocity's own elements locks the node distribution, membrane_fem.relaxation). Levels: "quick"
+the rates only; "default" the rates and :data:`DEFAULT_PAIRS` (pairs that meet the targets at
+about a minute per solver); "full" also every shipped scene at its own resolution and
+:data:`FULL_PAIRS`. A scene the FEM cannot run (ValueError, e.g. stokes without
+membrane_fem's bulk fluid) is a skipped row and a failing claim, not a crash. Compared:
 
 * relaxation time: |tau_fem / tau_spline - 1| (both the driver's energy decay time tau_E);
 * final energy: |e_fem - e_spline| (reduced e = E / 8 pi kappa);
@@ -14,12 +20,14 @@ adds every scene at 48 and 48), each writing its trajectory to a temporary direc
   knots) at 20001 parameter values, nearest points by a k-d tree refined to the adjacent chords
   (chord error < 1e-8 R0). Also reported with the area-weighted centroids aligned along z. The
   two statics may return an up-down asymmetric initial shape (pear) as mirror images: the FEM
-  curve is then mirrored (z -> -z; the flow is symmetric under it) and "mirrored" says so.
+  curve is then mirrored (z -> -z; the flow is symmetric under it) and "mirrored" says so;
+* each run's energy identity per output interval dissipating more than 1e-6 e_0 (the driver's
+  ``energy_identity_error_body``; target :data:`IDENTITY_TARGET`).
 
 Targets (issue 7): tau to 1e-4 relative, e to 1e-8, distance below 1e-4 R0. Rate cases: the
 linearised sphere rates l = 2..8 of both solvers at their default resolutions, max relative
-difference (target 1e-6). "stokes" is not built in the FEM solver (no membrane_fem.stokes): its
-rows show the spline alone.
+difference (target 1e-6); the FEM rates of a dissipation its dynamics does not run are "not
+built".
 """
 from __future__ import annotations
 
@@ -34,11 +42,15 @@ NAME = "crosscode"
 TITLE = "Cross-code: spline and FEM solvers on the same relaxations and modes"
 
 TARGETS = {"tau": 1e-4, "energy": 1e-8, "distance": 1e-4, "rates": 1e-6}
+#: the energy identity per output interval (the driver's body intervals, BODY_FLOOR)
+IDENTITY_TARGET = 1e-6
 QUICK_SCENES = ()
-#: the default report compares the three scenes that take under two minutes per solver; the
-#: others (oblate-membrane, stomatocytes, pear-l2-free, pear-membrane-free; the bulk-fluid scenes, which the FEM
-#: does not run) are compared at --full
-DEFAULT_SCENES = ("oblate-l2", "pear-l2", "pear-membrane")
+#: default: the pairs that meet the targets and take about a minute per solver at load:
+#: (scene, spline spans, FEM elements); None = the scene's own resolution
+DEFAULT_PAIRS = (("pear-l2", 48, 48),)
+#: full: these pairs too (besides every shipped scene at its own resolution)
+FULL_PAIRS = (("oblate-l2", 48, 48), ("pear-l2-free", 48, 48), ("oblate-membrane", 48, 48),
+              ("pear-membrane", 48, 48), ("pear-membrane-free", 48, 48))
 RATE_CASES = (("l2",), ("membrane",), ("l2", "membrane"), ("stokes",), ("membrane", "stokes"))
 TENSIONS = (0.0, 2.0)
 SAMPLES = 20001
@@ -50,24 +62,37 @@ def _shipped():
     return shipped()
 
 
+def fem_settings(name: str) -> dict:
+    """The FEM's mesh motion and tension space for a shipped scene: under local
+    inextensibility (membrane viscosity or bulk fluid) the ALE mesh and the coarse P2/2
+    tension (membrane_fem.relaxation: the P2 tension on the velocity's elements locks the node
+    distribution and stalls the flow); otherwise the scene's own (material mesh)."""
+    from vesicle_common.scenes import load
+
+    d = load(name).physics.dissipation
+    if "membrane" in d or "stokes" in d:
+        return {"fem_mesh": "normal", "fem_pressure": "P2/2"}
+    return {"fem_mesh": None, "fem_pressure": None}
+
+
+def _scene(name, spline_elements=None, fem_elements=None):
+    return {"kind": "scene", "scene": name, "spline_elements": spline_elements,
+            "fem_elements": fem_elements, **fem_settings(name)}
+
+
 def cases(level: str) -> list[dict]:
     out = []
     tensions = TENSIONS[:1] if level == "quick" else TENSIONS
     for d in RATE_CASES:
         for s in tensions:
             out.append({"kind": "rates", "dissipation": list(d), "tension": s})
-    scenes = {"quick": QUICK_SCENES, "default": DEFAULT_SCENES}.get(level, None)
-    if scenes is None:
-        scenes = tuple(_shipped())
-    for name in scenes:
-        out.append({"kind": "scene", "scene": name, "fem_elements": None, "fem_pressure": None})
+    if level == "quick":
+        return out + [_scene(n) for n in QUICK_SCENES]
+    shipped = set(_shipped())
+    pairs = list(DEFAULT_PAIRS) + (list(FULL_PAIRS) if level == "full" else [])
     if level == "full":
-        for name in _shipped():
-            out.append({"kind": "scene", "scene": name, "fem_elements": 48, "fem_pressure": None,
-                        "spline_elements": 48})
-            if "membrane" in name:
-                out.append({"kind": "scene", "scene": name, "fem_elements": None,
-                            "fem_pressure": "P1"})
+        out += [_scene(n) for n in sorted(shipped)]
+    out += [_scene(n, sp, fe) for n, sp, fe in pairs if n in shipped]
     return out
 
 
@@ -131,12 +156,13 @@ def _rates_case(case):
                               "degree": sp["degree"],
                               "error_vs_reference": max(sp["relative_error"].values())}}
     seconds = {"spline": t1 - t0}
-    if "stokes" in d:
+    try:
+        fm = fem_modes(d, s, 8)
+    except ValueError as exc:  # a dissipation membrane_fem does not run (stokes before it had one)
         out["fem"] = None
         out["difference"] = None
-        out["note"] = "stokes not built in membrane_fem"
+        out["note"] = f"not built in membrane_fem: {exc}"
     else:
-        fm = fem_modes(d, s, 8)
         seconds["fem"] = time.perf_counter() - t1
         out["fem"] = {"rates": fm["rates"], "elements": fm["elements"],
                       "error_vs_reference": max(fm["relative_error"].values())}
@@ -146,8 +172,9 @@ def _rates_case(case):
 
 
 def _summary_keys(s):
-    keys = ("status", "relaxation_time", "final_energy", "energy_identity_error", "area_error",
-            "volume_error", "steps", "rejected", "elements", "degree", "final_branch",
+    keys = ("status", "relaxation_time", "final_energy", "energy_identity_error",
+            "energy_identity_error_body", "energy_identity_error_cumulative", "area_error",
+            "volume_error", "steps", "rejected", "elements", "degree", "mesh", "final_branch",
             "t_end_s", "message", "pressure_space", "stationarity_residual_ratio")
     return {k: s.get(k) for k in keys}
 
@@ -168,23 +195,28 @@ def _scene_case(case):
     else:
         sc_spline = sc
     sc_fem, note = sc, None
-    if sc.discretization.mesh != "material":
-        # the FEM solver has the material mesh only (membrane_fem.relaxation)
+    if case.get("fem_mesh") and case["fem_mesh"] != sc.discretization.mesh:
         sc_fem = dataclasses.replace(sc, discretization=dataclasses.replace(
-            sc.discretization, mesh="material"))
-        note = f"scene mesh {sc.discretization.mesh!r}: the FEM ran with the material mesh"
+            sc.discretization, mesh=case["fem_mesh"]))
+        note = (f"scene mesh {sc.discretization.mesh!r}: the FEM ran with mesh "
+                f"{case['fem_mesh']!r}")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        ss = spline_run(sc_spline, out=Path(tmp) / "spline", quiet=True)
-        t1 = time.perf_counter()
-        try:
+        try:  # the FEM first: a scene it cannot run (stokes) is then skipped at once
             fs = fem_run(sc_fem, out=Path(tmp) / "fem", quiet=True,
                          elements=case["fem_elements"], pressure=case.get("fem_pressure"))
-        except ValueError as exc:  # e.g. stokes: not built in membrane_fem
+        except ValueError as exc:  # e.g. stokes while membrane_fem has no bulk fluid
             fs = {"status": f"not run: {exc}"}
+        t1 = time.perf_counter()
+        if fs["status"].startswith("not run"):
+            return {**case, "spline": _summary_keys({"status": "not run (FEM skipped)"}),
+                    "fem": _summary_keys(fs), "skipped": fs["status"],
+                    "seconds": {"spline": 0.0, "fem": t1 - t0},
+                    "tau_difference": None, "energy_difference": None, "max_distance": None}
+        ss = spline_run(sc_spline, out=Path(tmp) / "spline", quiet=True)
         t2 = time.perf_counter()
         out = {**case, "spline": _summary_keys(ss), "fem": _summary_keys(fs),
-               "seconds": {"spline": t1 - t0, "fem": t2 - t1}}
+               "seconds": {"spline": t2 - t1, "fem": t1 - t0}}
         if note:
             out["note"] = note
         ps, pf = Path(tmp) / "spline" / "trajectory.npz", Path(tmp) / "fem" / "trajectory.npz"
@@ -236,6 +268,14 @@ def _fmt(x, f="{:.3e}"):
     return "-" if x is None else f.format(x)
 
 
+def _label(r) -> str:
+    """scene@spline spans/fem elements[/tension][/mesh] of a scene result."""
+    s, f = r["spline"], r["fem"]
+    return (f"{r['scene']}@{s.get('elements')}/{f.get('elements')}"
+            + (f"/{f['pressure_space']}" if f.get("pressure_space") else "")
+            + (f"/{f['mesh']}" if f.get("mesh") else ""))
+
+
 def summarise(results: list[dict], out: Path) -> dict:
     import matplotlib
 
@@ -267,9 +307,12 @@ def summarise(results: list[dict], out: Path) -> dict:
     rows = []
     for r in scenes:
         s, f = r["spline"], r["fem"]
-        rows.append([r["scene"], f"{s['elements']}/p{s['degree']}",
-                     f"{f['elements']}" + (f" {f['pressure_space']}" if f.get("pressure_space")
-                                           else ""),
+        fem_res = (f"{f['elements']}" + (f" {f['pressure_space']}" if f.get("pressure_space")
+                                          else "") + (f" {f['mesh']}" if f.get("mesh") else "")
+                   if f.get("elements") is not None else "-")
+        rows.append([r["scene"],
+                     f"{s['elements']}/p{s['degree']}" if s.get("elements") is not None
+                     else "-", fem_res,
                      s["status"], f["status"], _fmt(s["relaxation_time"]),
                      _fmt(f["relaxation_time"]), _fmt(r.get("tau_difference")),
                      _fmt(s["final_energy"], "{:.10f}"), _fmt(f["final_energy"], "{:.10f}"),
@@ -277,27 +320,43 @@ def summarise(results: list[dict], out: Path) -> dict:
                      _fmt(r["distance"][0] if r.get("distance") else None),
                      _fmt(r.get("max_distance")),
                      _fmt(r.get("max_distance_aligned")),
+                     _fmt(s.get("energy_identity_error_body")),
+                     _fmt(f.get("energy_identity_error_body")),
                      _fmt(r["seconds"]["spline"], "{:.1f}"), _fmt(r["seconds"]["fem"], "{:.1f}")])
+        label_res = f"spline {s.get('elements')}/p{s.get('degree')}, fem {fem_res}"
+        if r.get("skipped"):
+            claims.append({"claim": f"{r['scene']}: both solvers run the scene",
+                           "measured": r["skipped"], "tolerance": None, "pass": False})
+            continue
         for key, target, label in (("tau_difference", "tau", "relaxation time (relative)"),
                                    ("energy_difference", "energy", "final energy e"),
                                    ("max_distance", "distance", "shape distance / R0")):
             val = r.get(key)
-            claims.append({"claim": f"{r['scene']} (fem {f['elements']} el): {label} agrees",
+            claims.append({"claim": f"{r['scene']} ({label_res}): {label} agrees",
                            "measured": val if val is not None else "not available "
                            f"(spline {s['status']}, fem {f['status']})",
                            "tolerance": TARGETS[target],
                            "pass": bool(val is not None and val < TARGETS[target])})
-    tables.append({"caption": "Shipped scenes, both solvers: resolutions, status, energy "
-                              "relaxation time tau_E [s], final e, differences, largest shape "
-                              "distance at matched output times [R0] (raw and with centroids "
-                              "aligned), wall times [s]",
+        for side, summ in (("spline", s), ("fem", f)):
+            body = summ.get("energy_identity_error_body")
+            claims.append({"claim": f"{r['scene']} ({side}, {label_res}): energy identity per "
+                                    f"output interval dissipating > 1e-6 e_0",
+                           "measured": body if body is not None else
+                           f"not available ({summ['status']})",
+                           "tolerance": IDENTITY_TARGET,
+                           "pass": bool(body is not None and body < IDENTITY_TARGET)})
+    tables.append({"caption": "Shipped scenes, both solvers: resolutions (spline spans/degree; "
+                              "FEM Hermite elements, tension space, mesh motion), status, "
+                              "energy relaxation time tau_E [s], final e, differences, largest "
+                              "shape distance at matched output times [R0] (raw and with "
+                              "centroids aligned), energy identity per output interval "
+                              "(intervals dissipating > 1e-6 e_0), wall times [s]",
                    "columns": ["scene", "spline el/deg", "fem el", "spline status", "fem status",
                                "spline tau_E", "fem tau_E", "|dtau|/tau", "spline e", "fem e",
                                "|de|", "distance t=0", "max distance", "max distance (aligned)",
-                               "spline s", "fem s"],
+                               "spline identity", "fem identity", "spline s", "fem s"],
                    "rows": rows})
-    data = {r["scene"] + f"@{r['fem']['elements']}": {"times_s": r.get("times_s", []),
-                                                       "distance": r.get("distance", [])}
+    data = {_label(r): {"times_s": r.get("times_s", []), "distance": r.get("distance", [])}
             for r in scenes}
     (out / "crosscode_distance.json").write_text(json.dumps(data, indent=1))
     fig, ax = plt.subplots(figsize=(7, 4.5))
