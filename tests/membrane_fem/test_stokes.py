@@ -304,7 +304,8 @@ def test_bulk_damping_scales_with_mu_b(prolate):
 # the two solvers differ by 3.5e-7
 @pytest.mark.parametrize("dissipation, tension", [
     (("stokes",), 0.0), (("stokes",), 2.0), (("membrane", "stokes"), 0.0),
-    pytest.param(("membrane", "stokes"), 2.0, marks=pytest.mark.slow)])
+    pytest.param(("membrane", "stokes"), 2.0, marks=pytest.mark.slow),
+    pytest.param(("l2", "stokes"), 2.0, marks=pytest.mark.slow)])  # measured 3.5e-7
 def test_bulk_rates_match_theory_and_spline(dissipation, tension):
     from spline_ref.dynamics import modes as spline_modes
 
