@@ -334,11 +334,10 @@ def _normal_legendre(curve, x, vecs, lmax, npts=200):
     t, w = legendre.leggauss(npts)
     u = 0.5 * (t + 1.0)  # u = theta / pi on the sphere interpolant
     wu = 0.5 * w
-    r, z, dr, dz = curve.evaluate(x, u)
+    r, _, dr, dz = curve.evaluate(x, u)
     a = np.hypot(dr, dz)
     nr, nz = -dz / a, dr / a
     dS = r * a  # 2 pi dropped: ratios only
-    out = []
     dn_all, tot_all = [], []
     for k in range(vecs.shape[1]):
         rr, zz, _, _ = curve.evaluate(vecs[:, k], u)

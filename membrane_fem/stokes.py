@@ -23,8 +23,10 @@ conditions (q_r = 0 and dq_z/du = 0 at both poles): a regular axisymmetric tract
 the coupling C (the mass matrix, ∫ N_i N_k dS) is then square and SPD, D_st = C A^-1 C^T is the
 Galerkin approximation of the single layer's inverse on exactly the velocity space, and the
 Galerkin quadratic form Pdot^T D_st Pdot is variational (errors in the traction enter it
-squared). Dropping the pole radial functions also removes the two traction functions living
-where r ~ 0, which make the single layer's matrix nearly singular (they carry ~r^2 weight).
+squared). The pole conditions also drop the two radial traction functions living where
+r ~ 0: with them the smallest eigenvalue of the deflated A_c falls 15-fold (measured on the
+prolate spheroid v = 0.8: 4.2e-8 -> 2.8e-9 of the largest at 16 elements, 2.8e-9 -> 1.9e-10 at
+32).
 Unknowns: the free DOFs of :class:`membrane_fem.geometry.HermiteCurve` (4N on N elements).
 
 Singular quadrature
@@ -47,9 +49,11 @@ caches one per mesh). The neighbour blocks are computed both ways (targets in e 
 e + 1, and targets in e + 1 with sources in e) and A is symmetrised; taking one of them and its
 transpose instead (reciprocity) was measured worse: Galerkin eigenvalue error at 64 elements
 1.1e-10 against 1.5e-11, converging like h^4 instead of h^8 (the leading errors of the two
-rules cancel in the average) for no measurable saving. Limitation: two sheets of the surface closer than about one element
-length in space but far apart along the meridian (a tight neck) are integrated by the far Gauss
-rule without near-singular treatment.
+rules cancel in the average) for no measurable saving. Limitation: two sheets of the surface
+closer than about one element length in space but far apart along the meridian (a tight neck)
+are integrated by the far Gauss rule without near-singular treatment (on the stomatocyte
+v = 0.55, c0 = 0.2, neck gap 0.16 R0, 24 and 48 elements, the dissipation of the flow velocity
+changes by 1.6e-9 and 3.6e-10 relative from 6 to 12 outer points).
 
 Near-null space and the volume
 ------------------------------
@@ -61,7 +65,7 @@ n_out = (z', -r')/a) and c = 2 R / (3 mu_b S) (R = sqrt(S / 4 pi)), which gives 
 density the eigenvalue of the sphere's translation, 2 R / (3 mu_b). In the continuum the flux
 condition of S[q] = v - c b(q) n_out gives b(q) = (dV/dt) / (c S): for a volume-conserving
 velocity the traction is the one with zero mean pressure and its dissipation is unchanged,
-while a volume change costs a finite ~ (dV/dt)^2 / c instead of the fluid's infinite one.
+while a volume change costs a finite (dV/dt)^2 / (c S^2) instead of the fluid's infinite one.
 The flow therefore keeps the discrete volume constraint b . Pdot = dV/dt = 0 (the same b on the
 velocity side is exactly dV/dt of the Hermite curve): :class:`membrane_fem.dynamics.Flow`
 refuses the bulk fluid without it.
@@ -75,7 +79,10 @@ Matrices (full DOF layout of the curve, (ndof, ndof); the r field then the z fie
   the fluid's dissipation 2 mu_b ∫ D:D dV, so W = Pdot^T D_st Pdot / 2 = mu_b ∫ D:D dV.
 
 Units: lengths in R0 (reduced), mu_b the reduced bulk viscosity (mu_b R0^3 / (kappa tau)).
-``python -m membrane_fem.stokes`` prints the assembly time against elements.
+``python -m membrane_fem.stokes`` prints the sphere identities (:func:`sphere_identities`) and
+the assembly time against elements (:func:`assembly_times`); measured on this shared 2-core
+machine (loaded, best of 7, one BLAS thread) D_st at 16, 32, 64 elements: 3.1, 7.6, 24 ms CPU
+(spline_ref quintic: 2.9, 7.6, 23 ms in the same process).
 """
 from __future__ import annotations
 
@@ -85,10 +92,9 @@ from functools import cached_property
 import numpy as np
 from scipy.linalg import cholesky, solve_triangular
 
-from spline_ref.stokes import ring_kernel, tanh_sinh
-
 from membrane_fem.element import hermite_reference
 from membrane_fem.geometry import HermiteCurve, make_nodes
+from spline_ref.stokes import ring_kernel, tanh_sinh
 
 TWO_PI = 2.0 * np.pi
 DEFAULT_NOUTER = 6
@@ -252,7 +258,7 @@ class SingleLayer:
     def matrix(self, x=None, shape=None, mu_b: float = 1.0, tgt=None) -> np.ndarray:
         """(ndof, ndof) Galerkin single layer A on the full DOF layout (not symmetrised; its
         antisymmetric part is near-field quadrature error)."""
-        (r0, z0, dr0, dz0), Mf, Mn = self._kernels(x, shape, tgt)
+        (r0, _, dr0, dz0), Mf, Mn = self._kernels(x, shape, tgt)
         a0 = np.hypot(dr0, dz0)
         v0, _ = self._target_tables  # (4, E, nq)
         Tt = v0 * (TWO_PI * r0 * a0 * self.w0)[None]  # target functions times dS weights
@@ -263,7 +269,7 @@ class SingleLayer:
         Zf = (np.transpose(Tt[:, i], (1, 0, 2))[:, None, None] @ Mp) \
             @ np.transpose(Ts[:, j], (1, 2, 0))[:, None, None]  # (pairs, 2, 2, 4, 4)
         # near: Y[e, q, a, b, n] = sum_k Mn[e, q, k, a, b] Nn[n, e, q, k], per offset
-        s, _, vn, _, _ = self._near_tables
+        vn = self._near_tables[2]
         off = self.near["offset"]
         far_idx, near_idx = self._scatter
         nd = self.ndof
@@ -283,7 +289,7 @@ class SingleLayer:
         """(2, E, nq) velocity S[q] at the targets for a force density on the fluid given as a
         function of the parameter, ``density(u) -> (q_r, q_z)`` (the quadrature of
         :meth:`matrix` applied to a smooth density; for the sphere identities)."""
-        (r0, z0, dr0, dz0), Mf, Mn = self._kernels(x, shape)
+        (r0, _, dr0, dz0), Mf, Mn = self._kernels(x, shape)
         a0 = np.hypot(dr0, dz0)
         i, j = self._far_pairs
         q = np.asarray(density(self.u0), dtype=float)  # (2, E, nq)
@@ -454,7 +460,8 @@ def sphere_identities(elements=(8, 16, 32, 64), lmax: int = 8, lgal: int = 4, a:
     for E in elements:
         layer = SingleLayer(HermiteCurve(make_nodes(E, grading)))
         U = 1.0 / (6.0 * np.pi * mu_b * a)
-        u = layer.velocity(lambda uu: (np.zeros_like(uu), np.full_like(uu, 1.0 / (4 * np.pi * a * a))),
+        q0 = 1.0 / (4.0 * np.pi * a * a)
+        u = layer.velocity(lambda uu, q0=q0: (np.zeros_like(uu), np.full_like(uu, q0)),
                            shape=shape, mu_b=mu_b)
         drag = max(np.abs(u[1] / U - 1.0).max(), np.abs(u[0] / U).max())
         harm = 0.0
@@ -504,8 +511,8 @@ def assembly_times(elements=(16, 32, 64), repeat: int = 5):
                     c = min(c, time.process_time() - c0)
                 return w, c
 
-            wa, ca = best(lambda: (layer.matrix(x), layer.coupling(x)))
-            wd, cd = best(lambda: bulk_damping(layer, x))
+            wa, ca = best(lambda lay=layer, y=x: (lay.matrix(y), lay.coupling(y)))
+            wd, cd = best(lambda lay=layer, y=x: bulk_damping(lay, y))
             rows.append((E, wa, ca, wd, cd))
     return rows
 

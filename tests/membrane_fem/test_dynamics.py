@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from membrane_fem import functionals as fn
-from membrane_fem.dynamics import Flow, FlowOperator, inf_sup, modes, unit_sphere
+from membrane_fem.dynamics import Flow, FlowOperator, inf_sup, modes
 from membrane_fem.geometry import HermiteCurve, make_nodes
 from membrane_fem.statics import spheroid
 
@@ -25,10 +25,10 @@ def test_flow_energy_identity_and_constraints(prolate, flow):
     """dE/dt = grad E . xdot = -2 W and L^T xdot = 0 to round-off (semi-discrete flow)."""
     curve, x = prolate
     op = FlowOperator(curve, flow)
-    xdot, lam, W = op.velocity(x)
+    xdot, _, W = op.velocity(x)
     dE = fn.gradient(curve, x, "energy", c0=flow.c0) @ xdot
     assert W > 0 and abs(dE + 2.0 * W) < 1e-11 * W
-    L, names = op.constraints(x)
+    L, _ = op.constraints(x)
     assert np.max(np.abs(L.T @ xdot)) < 1e-11 * np.max(np.abs(L)) * np.max(np.abs(xdot))
     assert np.all(xdot[curve.fixed] == 0.0)
     # translating the shape along z changes nothing
