@@ -62,3 +62,12 @@ def test_linearised_time_matches_full_relaxation(ratio):
           f"difference {rel:.3e}")
     assert rel < 0.03
     assert np.isfinite(full["energy_identity_error"])
+
+
+def test_a_failed_case_is_a_fail_claim(cheap, tmp_path):
+    results, _, _ = cheap
+    failed = {"ratio": 1.0, "elements": 16, "degree": 4, "case_failed": "RuntimeError: x"}
+    s = C.summarise(results[:3] + [failed] + results[3:], tmp_path)
+    bad = [c for c in s["claims"] if not c["pass"]]
+    assert len(bad) == 1 and "ratio=1.0" in bad[0]["claim"]
+    assert (tmp_path / "crossover.png").stat().st_size > 10_000

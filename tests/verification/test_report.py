@@ -110,9 +110,11 @@ def test_screenshot_detects_a_missing_figure_and_a_blank_page(tmp_path):
     assert "blank" in res["message"]                  # nothing but a broken-image icon
 
 
-def test_a_failing_case_does_not_fail_its_section(tmp_path, monkeypatch):
+@pytest.mark.parametrize("serial", [True, False], ids=["serial", "local-cluster"])
+def test_a_failing_case_does_not_fail_its_section(tmp_path, monkeypatch, serial):
     """One rates case raises (no degree): the section still runs and draws the others, and the
-    failed case is a FAIL claim with the exception's message; the report says FAIL."""
+    failed case is a FAIL claim with the exception's message; the report says FAIL. Serially
+    and on the report's real LocalCluster (every section submitted at once)."""
     from verification import sweeps
     from verification.studies import rates
 
@@ -121,7 +123,7 @@ def test_a_failing_case_does_not_fail_its_section(tmp_path, monkeypatch):
     monkeypatch.setattr(rates, "cases", lambda level: good + [
         {"solver": "spline", "dissipation": "l2", "elements": 8}])
     monkeypatch.setattr(report, "STATIC_CASES", report.STATIC_CASES[:1])
-    status = report.main(quick=True, out=str(tmp_path), serial=True, quiet=True,
+    status = report.main(quick=True, out=str(tmp_path), serial=serial, quiet=True,
                          studies_only=("rates",), screenshot=False, strict=True)
     assert status == 1
     data = json.loads((tmp_path / "results.json").read_text())
@@ -135,3 +137,5 @@ def test_a_failing_case_does_not_fail_its_section(tmp_path, monkeypatch):
     assert data["verdict"] == "FAIL"
     md = (tmp_path / "summary.md").read_text()
     assert fails[0]["claim"] in md and "KeyError: 'degree'" in md
+    assert data["header"]["runner"].startswith("serial" if serial else "local cluster")
+    assert all(s["case_seconds"] > 0 for s in data["sections"])

@@ -52,3 +52,14 @@ def test_summaries_write_their_files(tmp_path):
              "dissipation_roughness": 0.0, "steps": 10, "rejected": 0, "seconds": 1.0}]
     s = scenes.summarise(fake, tmp_path)
     assert all(c["pass"] for c in s["claims"]) and (tmp_path / "scenes.csv").exists()
+    # with a relaxation curve and a case that raised: the figure, and a FAIL claim naming it
+    t = np.linspace(0.0, 1e-2, 30)
+    fake[0]["curve"] = scenes.relaxation_curve(t, 1.0 + np.exp(-t / 1e-3))
+    assert fake[0]["curve"]["excess"][0] == 1.0
+    failed = {"scene": "y", "case_failed": "RuntimeError: boom", "seconds": 0.1}
+    s = scenes.summarise(fake + [failed], tmp_path)
+    (fig,) = s["figures"]
+    assert (tmp_path / fig["file"]).stat().st_size > 10_000
+    bad = [c for c in s["claims"] if not c["pass"]]
+    assert len(bad) == 1 and "scene=y" in bad[0]["claim"]
+    assert bad[0]["measured"] == "RuntimeError: boom"

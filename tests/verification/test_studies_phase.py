@@ -38,3 +38,14 @@ def test_whole_phase_study(tmp_path):
     summary = phase.summarise(results, tmp_path)
     assert all(c["pass"] for c in summary["claims"]), summary["claims"]
     assert len(summary["claims"]) == 6
+
+
+def test_a_failed_case_is_a_fail_claim(part, tmp_path):
+    results, summary, _ = part
+    failed = {"part": "trace", "branch": "oblate", "v_stop": 0.5,
+              "case_failed": "FloatingPointError: overflow"}
+    s = phase.summarise(results + [failed], tmp_path)
+    bad = [c for c in s["claims"] if not c["pass"]]
+    assert len(bad) == 1 and "branch=oblate" in bad[0]["claim"]
+    assert len(s["claims"]) == len(summary["claims"]) + 1
+    assert (tmp_path / "phase_diagram.png").stat().st_size > 10_000

@@ -53,3 +53,17 @@ def test_figures_and_data_written(prolate):
         assert (out / f["file"]).stat().st_size > 10_000
         assert (out / f["data"]).read_text().startswith("branch,solver,elements")
     assert all(len(r) == len(summary["tables"][0]["columns"]) for r in summary["tables"][0]["rows"])
+
+
+def test_a_failed_case_is_a_fail_claim(prolate, tmp_path):
+    results, _, _ = prolate
+    failed = {"solver": "spline", "degree": 4, "elements": 16, "branch": "prolate", "v": 0.8,
+              "c0": 0.0, "case_failed": "MemoryError"}
+    s = statics.summarise(results + [failed], tmp_path)
+    bad = [c for c in s["claims"] if not c["pass"]]
+    assert len(bad) == 1 and "degree=4" in bad[0]["claim"] and bad[0]["measured"] == "MemoryError"
+    assert len(s["figures"]) == 3
+    # without the reference no error is formed: a FAIL claim says so (and no figure is drawn)
+    (tmp_path / "none").mkdir()
+    s = statics.summarise(results[1:], tmp_path / "none")
+    assert any("reference solve ran" in c["claim"] and not c["pass"] for c in s["claims"])

@@ -17,6 +17,7 @@ dynamics issue: identity <= 1e-6 and constraint errors <= 1e-10 on every finishe
 from __future__ import annotations
 
 from vesicle_common.driver import BODY_FLOOR  # the body of a run for the per-interval identity
+from vesicle_common.driver import FIT_WINDOW  # the window of the driver's tau_E fit
 
 NAME = "scenes"
 TITLE = "Shipped relaxations (spline solver): energy identity and constraints"
@@ -158,7 +159,8 @@ def summarise(results, out) -> dict:
         figures.append({"file": "scenes.png", "data": "scenes.json", "caption": (
             "Left: relative excess energy (e - e_inf) / (e_0 - e_inf) of each run against time "
             "in units of its energy decay time tau_E (the driver's fit of log(e - e_inf) on "
-            "(e - e_inf)/(e_0 - e_inf) in [1e-6, 1e-2]; legend: tau_E in s); a single "
+            f"(e - e_inf)/(e_0 - e_inf) in [{FIT_WINDOW[0]:g}, {FIT_WINDOW[1]:g}]; legend: "
+            "tau_E in s); a single "
             "exponential tail has slope -1 (dotted). Right: each run's energy-identity error "
             f"(largest of per interval and cumulative; tolerance {IDENTITY_TOLERANCE:g}) and "
             f"largest area or volume error after projection (tolerance "

@@ -221,6 +221,7 @@ def summarise(results, out) -> dict:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     from verification.studies import fitted_order, split_failed, write_csv
 
@@ -254,6 +255,10 @@ def summarise(results, out) -> dict:
                       f"{r['h_linear']:.4e}", f"{r['h_stable']:.4e}", f"{r['h_unstable']:.4e}",
                       r["time_unit"]] for r in rs]
         ax.plot([], [], "k:", label="2 / gamma_max (linear)")
+        ns = sorted({r["elements"] for r in eul})
+        ax.set_xticks(ns)
+        ax.set_xticklabels([str(n) for n in ns])
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set(xlabel="elements N",
                ylabel="largest stable Euler step h\n(l2: mu_hat R0^4/kappa, membrane: "
                       "mu R0^2/kappa)",

@@ -171,9 +171,10 @@ def summarise(results, out) -> dict:
                "fem": "tab:orange"}
     repeats = max((r.get("repeat", REPEAT) for r in results), default=REPEAT)
     figs = []
-    for kind, xlabel in (("elements", "elements N (number of mesh intervals)"),
-                         ("wall", "wall time of one solve (s)"),
-                         ("cpu", "CPU time of one solve (s), one BLAS thread")):
+    kinds = (("elements", "elements N (number of mesh intervals)"),
+             ("wall", "wall time of one solve (s)"),
+             ("cpu", "CPU time of one solve (s), one BLAS thread"))
+    for kind, xlabel in (kinds if branches else ()):   # no reference ran: no error to draw
         fig, axes = plt.subplots(1, len(branches), figsize=(5.2 * len(branches), 4.6),
                                  squeeze=False)
         for ax, branch in zip(axes[0], branches):
@@ -234,7 +235,8 @@ def summarise(results, out) -> dict:
 
     # tables and claims
     rows_t, claims = [], []
-    for (branch, label), f in sorted(fits.items(), key=lambda kv: (branches.index(kv[0][0]),
+    order = [b for b, _, _ in SHAPES]
+    for (branch, label), f in sorted(fits.items(), key=lambda kv: (order.index(kv[0][0]),
                                                                    labels.index(kv[0][1]))):
         rows = [r for r in series[(branch, label)] if np.isfinite(r["error"])]
         finest = rows[-1] if rows else None
