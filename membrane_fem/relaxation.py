@@ -33,6 +33,17 @@ material mesh, 1.4e-5 with the ALE mesh; both "stalled"). ``pressure = "P2/2"``
 unlock it (24 elements, ALE: finished, 3.5e-7 above the reference prolate; the FEM statics on
 24 elements is itself 2.5e-8 above it).
 
+oblate-membrane (v = 0.7 discocyte, volume released, membrane viscosity alone) is singular at
+the start in the continuum: the meridian is horizontal (z' = 0) on a circle r = 0.775 away from
+the poles, and the axial sliding of the dimple cap inside it relative to the rim (rdot = 0,
+zdot constant on each side, jumping on that circle) changes neither d_ss = (r' rdot' + z'
+zdot')/a^2 nor d_phiphi = rdot/r: membrane viscosity does not resist it, and the initial W grows
+with resolution in both solvers (spline 4.2e4, 2.1e5, 1.0e6 at 12, 24, 48 spans; FEM 3.0e5,
+6.3e6 at 24, 48 elements). The cap pops out within ~3e-5 s (the horizontal circle runs to the
+pole: r = 0.32 R0 at 2.45e-5 s); the FEM on 48 elements (material mesh) and on 24 (ALE, P2 or
+P2/2) fails there by step-size collapse at t = 2.2e-5..2.565e-5 s, the spline on 24 and 48
+spans goes through it (and agrees with itself afterwards: tau_E 2.6799e-3 s at both).
+
 Initial shapes (area normalised to 4 pi, centred so that z(0) + z(1) = 0): ``sphere``;
 ``ellipsoid`` r = sin t, z = -aspect cos t; ``mode`` r(theta) = 1 + amplitude P_l(cos theta) in
 polar form (theta from the north pole); all three parametrised by arc length; ``equilibrium``

@@ -65,7 +65,8 @@ def test_default_cases_use_the_ale_mesh_and_coarse_tension_for_membrane_scenes()
     for c in full:
         if c["kind"] == "scene" and "membrane" in c["scene"]:
             assert c["fem_mesh"] == "normal" and c["fem_pressure"] == "P2/2"
-    assert any(c.get("spline_elements") == 48 for c in cc.cases("default"))
+    assert any(c.get("spline_elements") == 48 for c in full)
+    assert not any(c.get("fem_elements") for c in cc.cases("default"))  # 48 FEM: too slow
 
 
 @pytest.mark.slow
@@ -84,7 +85,7 @@ def test_pear_l2_both_solvers_at_48_elements_meet_the_issue_targets():
     error: the spline's 24-span pear is 1.5e-4 R0 from the FEM pears at 24 and 48 elements,
     which agree to 8e-6)."""
     r = cc.run_case({"kind": "scene", "scene": "pear-l2", "fem_elements": 48,
-                     "spline_elements": 48})
+                     "spline_elements": 48, "max_wall": cc.FULL_MAX_WALL})
     assert r["spline"]["status"] == r["fem"]["status"] == "finished"
     assert r["tau_difference"] < 1e-5
     assert r["energy_difference"] < 5e-9

@@ -45,12 +45,19 @@ TARGETS = {"tau": 1e-4, "energy": 1e-8, "distance": 1e-4, "rates": 1e-6}
 #: the energy identity per output interval (the driver's body intervals, BODY_FLOOR)
 IDENTITY_TARGET = 1e-6
 QUICK_SCENES = ()
-#: default: the pairs that meet the targets and take about a minute per solver at load:
-#: (scene, spline spans, FEM elements); None = the scene's own resolution
-DEFAULT_PAIRS = (("pear-l2", 48, 48),)
-#: full: these pairs too (besides every shipped scene at its own resolution)
-FULL_PAIRS = (("oblate-l2", 48, 48), ("pear-l2-free", 48, 48), ("oblate-membrane", 48, 48),
-              ("pear-membrane", 48, 48), ("pear-membrane-free", 48, 48))
+#: default: (scene, spline spans, FEM elements), None = the scene's own resolution. The pairs
+#: that meet the targets need 48 FEM elements, which the default budget (about 2 min at load)
+#: does not hold: pear-l2 at 48/48 took 136 s (spline) and > 600 s (FEM, max_wall, at t =
+#: 3.06e-3 of 3.2e-3 s) on the loaded machine. The default compares the two L2 scenes at their
+#: own 24/24 (under a minute each; they miss the tau and e targets by 1e-4..5e-3 and 2e-8..4e-8,
+#: each solver's discretisation error) and leaves the 48/48 pairs to "full"
+DEFAULT_PAIRS = (("oblate-l2", None, None), ("pear-l2", None, None))
+#: full: these pairs too (besides every shipped scene at its own resolution), with the wall
+#: limit raised to FULL_MAX_WALL s
+FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
+              ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
+              ("pear-membrane-free", 48, 48))
+FULL_MAX_WALL = 7200.0
 RATE_CASES = (("l2",), ("membrane",), ("l2", "membrane"), ("stokes",), ("membrane", "stokes"))
 TENSIONS = (0.0, 2.0)
 SAMPLES = 20001
@@ -75,9 +82,9 @@ def fem_settings(name: str) -> dict:
     return {"fem_mesh": None, "fem_pressure": None}
 
 
-def _scene(name, spline_elements=None, fem_elements=None):
+def _scene(name, spline_elements=None, fem_elements=None, max_wall=None):
     return {"kind": "scene", "scene": name, "spline_elements": spline_elements,
-            "fem_elements": fem_elements, **fem_settings(name)}
+            "fem_elements": fem_elements, "max_wall": max_wall, **fem_settings(name)}
 
 
 def cases(level: str) -> list[dict]:
@@ -89,10 +96,11 @@ def cases(level: str) -> list[dict]:
     if level == "quick":
         return out + [_scene(n) for n in QUICK_SCENES]
     shipped = set(_shipped())
-    pairs = list(DEFAULT_PAIRS) + (list(FULL_PAIRS) if level == "full" else [])
     if level == "full":
-        out += [_scene(n) for n in sorted(shipped)]
-    out += [_scene(n, sp, fe) for n, sp, fe in pairs if n in shipped]
+        out += [_scene(n, max_wall=FULL_MAX_WALL) for n in sorted(shipped)]
+        out += [_scene(n, sp, fe, FULL_MAX_WALL) for n, sp, fe in FULL_PAIRS if n in shipped]
+    else:
+        out += [_scene(n, sp, fe) for n, sp, fe in DEFAULT_PAIRS if n in shipped]
     return out
 
 
@@ -189,6 +197,9 @@ def _scene_case(case):
 
     name = case["scene"]
     sc = load(name)
+    if case.get("max_wall"):
+        sc = dataclasses.replace(sc, integrator=dataclasses.replace(
+            sc.integrator, max_wall=float(case["max_wall"])))
     if case.get("spline_elements"):
         sc_spline = dataclasses.replace(sc, discretization=dataclasses.replace(
             sc.discretization, elements=case["spline_elements"]))
