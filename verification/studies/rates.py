@@ -8,6 +8,16 @@ Milner & Safran; see the docstring of ``spline_ref.dynamics``). The error measur
 relative error over l = 2..LMAX. The rates are generalised eigenvalues of the stiffness against
 the damping restricted to admissible velocities (a Rayleigh-Ritz problem), so with degree p
 splines their error is expected to converge with twice the shape order, 2(p-1), like e.
+
+The order claim is fitted where the error decreases regularly (:func:`regular_fit`): on the
+finest three points of the finest run of steps whose local order reaches 2(p-1) - STEP_SLACK,
+above ERROR_FLOOR. A fit over the finest points alone is not sound for the bulk fluid: its rate
+errors change sign within the asymptotic range (degree 5, l = 8: +1.08e-8 at 48 elements,
+-4.84e-9 at 64, +2.10e-11 at 96), so |error| stalls on one step (local order 2.8 from 48 to 64)
+and drops on the next (13.4 from 64 to 96). Measured with a finer single-layer quadrature
+(nouter = degree + 6, half the tanh-sinh step) the errors are the same to three digits, so this
+is the discretisation's, not the quadrature's. The irregular steps beyond the fitted range and
+the sign changes are printed in the table and the section's text.
 """
 from __future__ import annotations
 
@@ -178,10 +188,12 @@ def summarise(results, out) -> dict:
         fits[key] = regular_fit(n, [r["error"] for r in rows], ERROR_FLOOR, floor_local)
         fits[key]["order_l2"] = regular_fit(n, [r.get("error_l2", float("nan")) for r in rows],
                                             ERROR_FLOOR, floor_local)["order"]
-    # sign changes of the signed errors along each spline ladder (l with |error| > floor)
+    # sign changes of the signed errors along each ladder (l with |error| > floor), from the
+    # first fitted resolution on (coarser, before the asymptotic range, every series has some)
     sign_changes = {}
     for key, rows in series.items():
-        ran = [r for r in rows if r.get("ok")]
+        start = fits[key]["range"][0] if fits[key]["range"] else float("inf")
+        ran = [r for r in rows if r.get("ok") and r["elements"] >= start]
         changes = []
         for a, b in zip(ran[:-1], ran[1:]):
             sa, sb = signed_errors(a), signed_errors(b)
@@ -291,20 +303,21 @@ def summarise(results, out) -> dict:
           + ("Irregular steps finer than the fitted range (local order, error at the finer "
              "point): " + " | ".join(irregular) + ". " if irregular else
              "No irregular step finer than any fitted range. ")
-          + ("Signed errors that change sign between consecutive resolutions (both above "
-             f"{ERROR_FLOOR:g}): " + " | ".join(signs) + "." if signs else
-             "No signed error changes sign along a ladder."))
+          + ("Signed errors that change sign between consecutive resolutions from the first "
+             f"fitted one on (both above {ERROR_FLOOR:g}): " + " | ".join(signs) + "." if signs
+             else "No signed error changes sign within or beyond a fitted range."))
     caption = (f"Largest relative error max_l |gamma_l - gamma_l,exact| / gamma_l,exact over "
                f"l = 2..{LMAX} (rates in kappa/(mu R0^2), kappa/(mu_b R0^3) or "
                f"kappa/(mu_hat R0^4)) against the number of elements, per dissipation. The "
                f"order in each legend is a least-squares fit over the finest three points (filled "
                f"markers) of the finest run of regular steps above {ERROR_FLOOR:g}: a step is "
                f"regular when its local order reaches 2(p-1) - {STEP_SLACK:g}. The fit is "
-               f"restricted so because the bulk-fluid (Stokes) rate errors are not one-signed: "
-               f"they change sign along the ladder (table: sign changes; signed errors per l in "
-               f"the CSV), so their magnitude can dip or stall between resolutions and a fit "
-               f"over the finest points, across such a step, does not measure the order. The "
-               f"steps beyond the fitted range are listed below the table, not hidden.")
+               f"restricted so because a rate error that changes sign between resolutions "
+               f"(table: sign changes from the first fitted N on; signed errors per l in the "
+               f"CSV) can dip or stall in magnitude, and a fit across such a step does not "
+               f"measure the order; the bulk-fluid (Stokes) errors do so within the asymptotic "
+               f"range. The steps beyond the fitted range are listed below the table, not "
+               f"hidden.")
     return {"figures": [{"file": "rates_convergence.png", "data": "rates_convergence.csv",
                          "caption": caption}],
             "tables": [{"caption": "Fitted orders (max over l and l = 2 alone) over the regular "
@@ -312,6 +325,7 @@ def summarise(results, out) -> dict:
                                    "changes of the signed errors, and the finest resolution",
                         "columns": ["dissipation", "solver", "order (max l)", "order (l = 2)",
                                     "2(p-1)", "fitted N", "irregular steps beyond",
-                                    "sign changes", "finest N", "max rel. error", "seconds"],
+                                    "sign changes (N >= first fitted)", "finest N",
+                                    "max rel. error", "seconds"],
                         "rows": rows_t}],
             "claims": claims, "markdown": md}
