@@ -27,11 +27,15 @@ the node distribution toward arc lengths proportional to the node spacing
 Tension space and locking (local inextensibility). With the P2 tension on the velocity's own
 elements (2N + 1 constraints against about 2N tangential DOFs) the node distribution is locked:
 the discrete energy's O(h^4) tangential force is balanced by a non-uniform tension, and the
-membrane flows stall (24 elements: pear-membrane 2.6e-5 above the spline's final e with the
-material mesh, 1.4e-5 with the ALE mesh; both "stalled"). ``pressure = "P2/2"``
+membrane flows stall (24 elements, pear-membrane: 2.6e-5 above the 48-span spline's final e with
+the material mesh, 2.5e-5 with the ALE mesh; both "stalled"). ``pressure = "P2/2"``
 (:class:`membrane_fem.constraints.CoarsePressureSpace`: P2 on pairs of elements) or "P1"
-unlock it (24 elements, ALE: finished, 3.5e-7 above the reference prolate; the FEM statics on
-24 elements is itself 2.5e-8 above it).
+unlock it but leave about N weakly divergence-free tangential motions that relax slowly: with
+the ALE mesh pear-membrane then finishes 1.5e-7 above the spline (tau_E 3.3% longer, shapes
+within 2.0e-5 R0) and pear-membrane-free keeps a tail of amplitude ~1e-6 in e decaying with
+tau_E ~ 0.018 s (the spline's: 2.9e-3 s), so its fitted tau_E is 48% longer. Neither choice
+meets the issue's 1e-4 (tau) and 1e-8 (e) at 24 elements; 48 elements take over 10 minutes per
+membrane run on the loaded machine (finite-difference Jacobians of ~190 DOFs). Not resolved.
 
 oblate-membrane (v = 0.7 discocyte, volume released, membrane viscosity alone) is singular at
 the start in the continuum: the meridian is horizontal (z' = 0) on a circle r = 0.775 away from

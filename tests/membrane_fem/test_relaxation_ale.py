@@ -112,3 +112,22 @@ def test_ale_membrane_mode_energy_identity():
     assert s["energy_identity_error_body"] < 5e-9
     assert s["energy_identity_error_cumulative"] < 5e-10
     assert s["area_error"] < 1e-14
+
+
+@pytest.mark.slow
+def test_p2_tension_locks_pear_membrane_and_p2_2_does_not():
+    """pear-membrane (pear v = 0.8 c0 = 3 quenched to c0 = 0, membrane viscosity), 24 elements,
+    ALE mesh. Measured (loaded machine, ~250 s each): P2 "stalled" at e = 1.3874654
+    (stationarity residual 2.1e-2 of the initial one), P2/2 "finished" at e = 1.3874406
+    (residual 1.5e-3), both with the energy identity 1.8e-9 and 4.8e-10 per interval."""
+    from vesicle_common.scenes import load
+    import dataclasses
+
+    sc = load("pear-membrane")
+    sc = dataclasses.replace(sc, discretization=dataclasses.replace(sc.discretization,
+                                                                    mesh="normal"))
+    locked = run(sc, out=False, quiet=True, pressure="P2")
+    free = run(sc, out=False, quiet=True, pressure="P2/2")
+    assert locked["status"] == "stalled" and free["status"] == "finished"
+    assert free["final_energy"] < locked["final_energy"] - 1e-5
+    assert max(locked["energy_identity_error_body"], free["energy_identity_error_body"]) < 1e-8
