@@ -63,14 +63,13 @@ import numpy as np
 from numpy.polynomial import legendre
 from threadpoolctl import threadpool_limits
 
-from vesicle_common import driver
-from vesicle_common.scenes import Scene, load
-
 from membrane_fem import functionals as fn
 from membrane_fem.constraints import CoarsePressureSpace
 from membrane_fem.dynamics import Flow, FlowOperator
 from membrane_fem.geometry import HermiteCurve, make_nodes
 from membrane_fem.statics import classify, shape_metrics
+from vesicle_common import driver
+from vesicle_common.scenes import Scene, load
 
 S0 = 4.0 * np.pi
 EIGHT_PI = 8.0 * np.pi
@@ -141,7 +140,7 @@ def initial_curve(sc: Scene, elements: int | None = None):
         return res.curve, _normalise(res.curve, np.array(res.x, dtype=float)), info
     curve = HermiteCurve(make_nodes(n))
     if ini.shape == "sphere":
-        R = lambda t: np.ones_like(t)  # noqa: E731
+        R = lambda t: np.ones_like(t)
     elif ini.shape == "ellipsoid":
         c = ini.aspect
 
@@ -203,7 +202,7 @@ def keep_gradients(op, x, q=None) -> np.ndarray:
                      op.tab.vector(fn.volume_density(v).g)]).T
 
 
-def spacing_slip(op, x, q=None, time: float = None) -> np.ndarray:
+def spacing_slip(op, x, q=None, time: float | None = None) -> np.ndarray:
     """Tangential mesh velocity T (nelems, nqp) that relaxes the node distribution toward arc
     lengths proportional to the node spacing in u (s(u_k) = u_k at every node k, the
     statics' node-spacing parametrisation, :mod:`membrane_fem.statics`): at node k the arc

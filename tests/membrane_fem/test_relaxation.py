@@ -1,6 +1,5 @@
 """FEM relaxations through the shared driver: a small mode decays at the linearised rate, the
 energy identity and the constraints hold, and the CLI entry point runs."""
-import numpy as np
 import pytest
 
 from membrane_fem.dynamics import modes

@@ -7,8 +7,13 @@ import pytest
 
 from membrane_fem.constraints import CoarsePressureSpace
 from membrane_fem.geometry import HermiteCurve, make_nodes
-from membrane_fem.relaxation import (FemModel, keep_gradients, mesh_velocity, run,
-                                     spacing_slip)
+from membrane_fem.relaxation import (
+    FemModel,
+    keep_gradients,
+    mesh_velocity,
+    run,
+    spacing_slip,
+)
 from vesicle_common.scenes import loads
 
 MODE_SCENE = """
@@ -120,8 +125,9 @@ def test_p2_tension_locks_pear_membrane_and_p2_2_does_not():
     ALE mesh. Measured (loaded machine, ~250 s each): P2 "stalled" at e = 1.3874654
     (stationarity residual 2.1e-2 of the initial one), P2/2 "finished" at e = 1.3874406
     (residual 1.5e-3), both with the energy identity 1.8e-9 and 4.8e-10 per interval."""
-    from vesicle_common.scenes import load
     import dataclasses
+
+    from vesicle_common.scenes import load
 
     sc = load("pear-membrane")
     sc = dataclasses.replace(sc, discretization=dataclasses.replace(sc.discretization,

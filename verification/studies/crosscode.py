@@ -188,11 +188,10 @@ def _summary_keys(s):
 
 
 def _scene_case(case):
-    from membrane_fem.relaxation import run as fem_run
-    from spline_ref.relaxation import run as spline_run
-
     import dataclasses
 
+    from membrane_fem.relaxation import run as fem_run
+    from spline_ref.relaxation import run as spline_run
     from vesicle_common.scenes import load
 
     name = case["scene"]
