@@ -90,7 +90,8 @@ def page(header: dict, sections: list[dict], screenshot: str | None = None) -> s
             ("python", h["python"]), ("date", h["date"]),
             ("level / runner", f"{h['level']} / {h['runner']}"),
             ("command", h.get("command", "")),
-            ("wall time", f"{h['wall_seconds']:.1f} s" if h.get("wall_seconds") else ""),
+            ("wall time (sections)",
+             f"{h['wall_seconds']:.1f} s" if h.get("wall_seconds") else ""),
             ("load average", h.get("load", ""))]
     body = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
             f"<title>vesicle-relax verification report ({_e(h['level'])})</title>",

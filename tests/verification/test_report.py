@@ -1,6 +1,5 @@
 """vesicle verify: the report's files, its sections' fallbacks, and the headless-browser check."""
 import json
-import pathlib
 import types
 
 import pytest

@@ -15,8 +15,6 @@ the diagram with ``phase_diagram.figure`` and checks identities of the traced da
 """
 from __future__ import annotations
 
-import math
-
 NAME = "phase"
 TITLE = "Phase diagram at c0 = 0 (reference solver)"
 

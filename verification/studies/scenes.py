@@ -16,8 +16,8 @@ dynamics issue: identity <= 1e-6 and constraint errors <= 1e-10 on every finishe
 """
 from __future__ import annotations
 
-from vesicle_common.driver import BODY_FLOOR  # the body of a run for the per-interval identity
-from vesicle_common.driver import FIT_WINDOW  # the window of the driver's tau_E fit
+# BODY_FLOOR: the body of a run for the per-interval identity; FIT_WINDOW: the tau_E fit's window
+from vesicle_common.driver import BODY_FLOOR, FIT_WINDOW
 
 NAME = "scenes"
 TITLE = "Shipped relaxations (spline solver): energy identity and constraints"

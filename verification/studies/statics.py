@@ -280,7 +280,7 @@ def summarise(results, out) -> dict:
     nconv = sum(1 for rows in series.values() for r in rows if not r.get("converged"))
     unconv = sorted({f"{b} {lab} N={r['elements']}" for (b, lab), rows in series.items()
                      for r in rows if not r.get("converged")})
-    md = (f"Reference energies: " + ", ".join(f"{b} {ref[b]['energy']:.13f}" for b in branches)
+    md = ("Reference energies: " + ", ".join(f"{b} {ref[b]['energy']:.13f}" for b in branches)
           + f". {nconv} of {sum(len(r) for r in series.values())} solves did not converge "
           + (f"(plotted as gaps: {', '.join(unconv)})." if unconv else "."))
     for b, _, _ in SHAPES:
