@@ -220,13 +220,15 @@ def spacing_slip(op, x, q=None, time: float | None = None) -> np.ndarray:
     return (mismatch[:-1, None] * (1.0 - xi)[None, :] + mismatch[1:, None] * xi[None, :]) / time
 
 
-def mesh_velocity(op, x, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None, slip=None):
+def mesh_velocity(op, x, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None, slip=None,
+                  rates=None):
     """ALE DOF velocity U (ndof,) for the physical velocity V (ndof,).
 
     U minimises (1/2) int ((U - V) . n)^2 dS + (weight/2) int (U . t - T)^2 dS over the free
     DOFs (pole regularity built in), T = ``slip`` (nelems, nqp) a target tangential velocity
     (default 0; :func:`spacing_slip`), subject to G^T U = G^T V, G = ``keep`` (ndof, k)
-    (default: none). With G = [dE/dx, dS/dx, dV/dx] (:func:`keep_gradients`) the mesh motion
+    (default: none; ``rates`` (k,) replaces G^T V as the right-hand side). With G = [dE/dx,
+    dS/dx, dV/dx] (:func:`keep_gradients`) the mesh motion
     changes E, S and V at the rates of the physical motion, so dE/dt = dE/dx . U = dE/dx . V =
     -2 W holds exactly for the integrated (mesh) state, and area and volume are kept to first
     order, whatever the slip. The KKT system [[A, G], [G^T, 0]] [U; nu] = [Dn V + weight b;
@@ -257,11 +259,37 @@ def mesh_velocity(op, x, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None, s
     K[:n, n:] = G
     K[n:, :n] = G.T
     K *= s[:, None] * s[None, :]
-    rhs = s * np.concatenate([b, G.T @ V[fr]])
+    rhs = s * np.concatenate([b, G.T @ V[fr] if rates is None else np.asarray(rates, float)])
     sol = s * np.linalg.solve(K, rhs)
     U = np.zeros_like(V)
     U[fr] = sol[:n]
     return U
+
+
+# ------------------------------------------------------------------------------ normal force
+class NormalForceOperator(FlowOperator):
+    """The flow driven by the NORMAL part of the bending force (ALE mesh only).
+
+    The continuum bending force of a reparametrisation-invariant energy is normal; the discrete
+    one, f = -dE/dx, has an O(h^4) tangential remnant, which under local inextensibility is
+    balanced by a non-uniform tension and locks the node distribution (module doc). Here
+    f_n = Dn M^-1 f on the free DOFs, M = Dn + Dt the L2 mass matrix of the velocity field and
+    Dn its normal part (:func:`membrane_fem.dissipation.l2_coefficients`): the dual vector of
+    the normal component of f's L2 representative (f_n . W = int (n . v_f)(n . W) dS). The
+    flow D V + L lambda = f_n has W = V^T D V / 2 = f_n . V / 2, so the ALE mesh motion keeps
+    dE/dt = -2 W exactly by imposing dE/dx . U = -f_n . V (:class:`FemModel`)."""
+
+    def force(self, x, q=None):
+        from membrane_fem.dissipation import l2_coefficients
+
+        q = self.curve.jet(x) if q is None else q
+        f = super().force(x, q)
+        fr = self.free
+        Dn = self.tab.matrix(l2_coefficients(q, 1.0, 0.0))[np.ix_(fr, fr)]
+        M = Dn + self.tab.matrix(l2_coefficients(q, 0.0, 1.0))[np.ix_(fr, fr)]
+        out = np.zeros_like(f)
+        out[fr] = Dn @ np.linalg.solve(M, f[fr])
+        return out
 
 
 # ------------------------------------------------------------------------------ the model
@@ -301,7 +329,7 @@ class FemModel:
     solver = "fem"
 
     def __init__(self, sc: Scene, elements: int | None = None, pressure: str | None = None,
-                 mesh_time="default"):
+                 mesh_time="default", force: str = "full"):
         if sc.discretization.mesh not in ("material", "normal"):
             raise ValueError(f"[discretization] mesh = {sc.discretization.mesh!r} is not "
                              f"supported by the fem solver (\"material\" or \"normal\")")
@@ -315,10 +343,17 @@ class FemModel:
         self.flow = Flow(dissipation=tuple(sc.physics.dissipation), c0=self.c0,
                          volume=self.volume, **reduced_viscosities(sc),
                          **({} if pressure is None or coarse else {"pressure": pressure}))
-        self.op = FlowOperator(self.curve, self.flow)
+        if force not in ("full", "normal"):
+            raise ValueError(f"force must be 'full' or 'normal', got {force!r}")
+        if force == "normal" and sc.discretization.mesh != "normal":
+            raise ValueError("force = 'normal' needs the ALE mesh ([discretization] mesh = "
+                             "\"normal\"): with a material mesh the energy identity fails")
+        self.normal_force = force == "normal"
+        self.op = (NormalForceOperator if self.normal_force else FlowOperator)(self.curve,
+                                                                               self.flow)
         if coarse and self.op.pressure is not None:
             self.op.pressure = CoarsePressureSpace(self.curve, int(pressure[3:]))
-        self.resolution = {"elements": self.curve.elements, "degree": 3,
+        self.resolution = {"elements": self.curve.elements, "degree": 3, "force": force,
                            "pressure_space": self.op.pressure.kind if self.op.pressure else None,
                            "mesh": sc.discretization.mesh}
         self.ale = sc.discretization.mesh == "normal"
@@ -338,8 +373,13 @@ class FemModel:
         if self.ale:
             slip = None if self.mesh_time is None else spacing_slip(self.op, x,
                                                                      time=self.mesh_time)
-            xdot = mesh_velocity(self.op, x, xdot, self.mesh_weight,
-                                 keep=keep_gradients(self.op, x), slip=slip)
+            G = keep_gradients(self.op, x)
+            rates = None
+            if self.normal_force:  # dE/dt = -2 W of the flow driven by the normal force
+                rates = G[self.curve.free].T @ xdot[self.curve.free]
+                rates[0] = -2.0 * W
+            xdot = mesh_velocity(self.op, x, xdot, self.mesh_weight, keep=G, slip=slip,
+                                 rates=rates)
         return xdot[self.curve.free], W
 
     def project(self, y):
@@ -372,11 +412,12 @@ class FemModel:
         return {"nodes": self.curve.nodes, "degree": 3}
 
 
-def run(scene, out=None, quiet=False, elements=None, pressure=None, mesh_time="default") -> dict:
+def run(scene, out=None, quiet=False, elements=None, pressure=None, mesh_time="default",
+        force="full") -> dict:
     """Relax ``scene`` (a Scene, a TOML path or a shipped scene name) on ``elements`` Hermite
     elements (default: the scene's); write the trajectory and summary to ``out`` (default
     runs/<name>; ``out=False``: nothing); return the summary dict (:mod:`vesicle_common.driver`).
     ValueError for an invalid scene."""
     sc = load(scene)
     with threadpool_limits(limits=1, user_api="blas"):
-        return driver.run(FemModel(sc, elements, pressure, mesh_time), sc, out, quiet)
+        return driver.run(FemModel(sc, elements, pressure, mesh_time, force), sc, out, quiet)

@@ -137,3 +137,23 @@ def test_p2_tension_locks_pear_membrane_and_p2_2_does_not():
     assert locked["status"] == "stalled" and free["status"] == "finished"
     assert free["final_energy"] < locked["final_energy"] - 1e-5
     assert max(locked["energy_identity_error_body"], free["energy_identity_error_body"]) < 1e-8
+
+
+def test_normal_force_option_keeps_the_identity_and_needs_the_ale_mesh():
+    """force = "normal" (NormalForceOperator): the flow is driven by f_n = Dn M^-1 f; the ALE
+    mesh motion then imposes dE/dx . U = -2 W exactly; f_n differs from f by the tangential part
+    of f's L2 representative (measured 1.4e-2 of |f| on this 12-element mode: the Hermite field
+    of a normal force is not normal between the nodes), and the option refuses a material
+    mesh."""
+    m = _model(n=12, pressure="P2")
+    text = MODE_SCENE.format(diss="membrane", until=3e-2, every=1e-3, amp=0.05, n=12).replace(
+        "elements = 12", "elements = 12\nmesh = \"normal\"")
+    mn = FemModel(loads(text), pressure="P2", force="normal")
+    x = mn.x(mn.y0)
+    f, fn_ = m.op.force(x), mn.op.force(x)
+    assert 1e-3 * np.linalg.norm(f) < np.linalg.norm(fn_ - f) < 3e-2 * np.linalg.norm(f)
+    ydot, W = mn.velocity(mn.y0)
+    G = keep_gradients(mn.op, x)
+    assert G[mn.curve.free, 0] @ ydot == pytest.approx(-2.0 * W, rel=1e-9)
+    with pytest.raises(ValueError, match="ALE"):
+        FemModel(loads(text.replace('mesh = "normal"', 'mesh = "material"')), force="normal")
