@@ -277,7 +277,12 @@ class NormalForceOperator(FlowOperator):
     Dn its normal part (:func:`membrane_fem.dissipation.l2_coefficients`): the dual vector of
     the normal component of f's L2 representative (f_n . W = int (n . v_f)(n . W) dS). The
     flow D V + L lambda = f_n has W = V^T D V / 2 = f_n . V / 2, so the ALE mesh motion keeps
-    dE/dt = -2 W exactly by imposing dE/dx . U = -f_n . V (:class:`FemModel`)."""
+    dE/dt = -2 W exactly by imposing dE/dx . U = -f_n . V (:class:`FemModel`).
+
+    Measured (24 elements, ALE): it does NOT unlock the membrane flows; pear-membrane stalls at
+    e = 1.3874464 (P2 and P2/2), pear-membrane-free at 1 + 5.8e-5 (P2 and P2/2, worse than the
+    full force's 1 + 6.1e-8 with P2/2). Kept as an option (``force = "normal"``) for the record;
+    the default is the full force."""
 
     def force(self, x, q=None):
         from membrane_fem.dissipation import l2_coefficients

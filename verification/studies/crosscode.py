@@ -385,13 +385,16 @@ def summarise(results: list[dict], out: Path) -> dict:
     figures.append({"file": "crosscode_distance.png", "data": "crosscode_distance.json",
                     "caption": "Symmetric Hausdorff distance between the spline and FEM meridians "
                                "at matched output times (R0 units)"})
-    md = ("FEM: cubic Hermite elements (the scene's degree is the spline's and is ignored), P2 "
-          "tension for local inextensibility by default (P1 where the table says so; P1 leaves "
-          "slowly relaxing spurious tangential modes, P2 with the material mesh locks the node "
-          "distribution and stalls the large deformations of the pears); the bulk fluid "
-          "(stokes) is not built in "
-          "membrane_fem, so the stokes rows and any stokes scene compare nothing. Differences in "
-          "tau_E and e are dominated by each solver's discretisation error at the scenes' "
-          "resolution and by the energy_tol stopping rule (e is still ~1e-8 above its limit "
-          "when a run stops).")
+    md = ("FEM: cubic Hermite elements (the scene's degree is the spline's and is ignored). "
+          "Under local inextensibility the FEM runs on the ALE mesh (energy-neutral slip: the "
+          "identity holds to < 1e-8 per interval) with the P2/2 tension: the P2 tension on the "
+          "velocity's own elements locks the node distribution and the membrane flows stall; "
+          "P2/2 (and P1) finish but keep slowly relaxing spurious tangential modes that bias "
+          "the fitted tau_E and the final e (membrane_fem.relaxation). oblate-membrane starts "
+          "singular (the dimple cap slides along the axis at no membrane dissipation): the FEM "
+          "fails there by step-size collapse at t ~ 2.6e-5 s, the spline goes through. The "
+          "pairs that meet the targets need 48 FEM elements (pear-l2 at 48/48: all three "
+          "targets met) and are compared at --full. Differences at 24/24 are each solver's "
+          "discretisation error and the energy_tol stopping rule (e is still ~1e-8 above its "
+          "limit when a run stops).")
     return {"figures": figures, "tables": tables, "claims": claims, "markdown": md}
