@@ -44,9 +44,15 @@ zdot constant on each side, jumping on that circle) changes neither d_ss = (r' r
 zdot')/a^2 nor d_phiphi = rdot/r: membrane viscosity does not resist it, and the initial W grows
 with resolution in both solvers (spline 4.2e4, 2.1e5, 1.0e6 at 12, 24, 48 spans; FEM 3.0e5,
 6.3e6 at 24, 48 elements). The cap pops out within ~3e-5 s (the horizontal circle runs to the
-pole: r = 0.32 R0 at 2.45e-5 s); the FEM on 48 elements (material mesh) and on 24 (ALE, P2 or
-P2/2) fails there by step-size collapse at t = 2.2e-5..2.565e-5 s, the spline on 24 and 48
-spans goes through it (and agrees with itself afterwards: tau_E 2.6799e-3 s at both).
+pole: r = 0.32 R0 at 2.45e-5 s). There the FEM takes steps down to 4.9e-12 s (368 steps between
+2.4e-5 and 3e-5 s; 24 elements, material mesh, P2) and the driver's step-size rule
+(vesicle_common.driver.COLLAPSE_*) stops every FEM run as "failed: step-size collapse" at
+t = 2.564e-5..2.566e-5 s (24 elements: material or ALE mesh, P2 or P2/2, full or normal force;
+48 elements reach max_wall first). It is a fast regular event, not a singularity: with that rule
+switched off (a probe outside the package) the 24-element material run goes through and
+finishes with tau_E = 2.67991e-3 s (spline 24 and 48 spans: 2.67993e-3, difference 5e-6),
+shapes within 9.5e-6 R0 of the spline's at every output, e = 1 + 4.9e-6 (locked, above).
+The spline on 24 and 48 spans takes larger steps there and goes through.
 
 Initial shapes (area normalised to 4 pi, centred so that z(0) + z(1) = 0): ``sphere``;
 ``ellipsoid`` r = sin t, z = -aspect cos t; ``mode`` r(theta) = 1 + amplitude P_l(cos theta) in
