@@ -47,11 +47,12 @@ IDENTITY_TARGET = 1e-6
 QUICK_SCENES = ()
 #: default: (scene, spline spans, FEM elements), None = the scene's own resolution. The pairs
 #: that meet the targets need 48 FEM elements, which the default budget (about 2 min at load)
-#: does not hold: pear-l2 at 48/48 took 136 s (spline) and > 600 s (FEM, max_wall, at t =
-#: 3.06e-3 of 3.2e-3 s) on the loaded machine. The default compares the two L2 scenes at their
-#: own 24/24 (under a minute each; they miss the tau and e targets by 1e-4..5e-3 and 2e-8..4e-8,
-#: each solver's discretisation error) and leaves the 48/48 pairs to "full"
-DEFAULT_PAIRS = (("oblate-l2", None, None), ("pear-l2", None, None))
+#: does not hold: pear-l2 at 48/48 took 102 s (spline) and 477 s (FEM) on the loaded machine.
+#: The default compares oblate-l2 at its own 24/24 (measured at load: 32 s spline, 92 s FEM;
+#: it misses the tau and e targets by 1.1e-4 and 1.9e-8, each solver's discretisation error;
+#: pear-l2 at 24/24 took 48 + 110 s and misses by 4.5e-3, 4.3e-8, 1.5e-4 R0) and leaves the
+#: rest to "full"
+DEFAULT_PAIRS = (("oblate-l2", None, None),)
 #: full: these pairs too (besides every shipped scene at its own resolution), with the wall
 #: limit raised to FULL_MAX_WALL s
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
