@@ -59,9 +59,10 @@ def test_regular_fit_stops_at_an_irregular_step():
 
 
 def test_stokes_degree5_irregular_step_is_shown(tmp_path):
-    """Bulk fluid, degree 5: measured max errors 1.13e-5, 4.57e-7, 1.08e-8, 4.84e-9 at 24, 32,
-    48, 64 elements; the l = 8 error changes sign between 48 (+1.08e-8) and 64 (-4.84e-9), so
-    the step 48 -> 64 has local order 2.78 and the order (9.98) is fitted on 24-48."""
+    """Bulk fluid, degree 5: measured max errors 1.13e-5, 4.57e-7, 1.08e-8 at 24, 32, 48
+    elements (order 9.98) and at 64 elements -4.84e-9 in l = 8 (-3.90e-9 with the pole radial
+    tractions dropped from the single layer): the l = 8 error changes sign between 48 and 64, so
+    the step 48 -> 64 is irregular (local order 2.8, 3.5) and the order is fitted on 24-48."""
     cases = [{"solver": "spline", "dissipation": "stokes", "degree": 5, "elements": n}
              for n in (24, 32, 48, 64)]
     results = [rates.run_case(c) for c in cases]
@@ -70,5 +71,8 @@ def test_stokes_degree5_irregular_step_is_shown(tmp_path):
     assert claim["pass"] and "N = 24-48" in claim["claim"]
     assert abs(claim["measured"] - 9.98) < 0.05
     (row,) = s["tables"][0]["rows"]
-    assert row[5] == "24-48" and row[6].startswith("48->64: 2.7") and row[7] >= 1
+    assert row[5] == "24-48" and row[6].startswith("48->64: ") and row[7] >= 1
+    (step,) = rates.regular_fit([r["elements"] for r in results], [r["error"] for r in results],
+                                rates.ERROR_FLOOR, 8 - rates.STEP_SLACK)["irregular_beyond"]
+    assert step[:2] == (48, 64) and step[3] < 8 - rates.STEP_SLACK
     assert "48->64" in s["markdown"] and "l=8 at N=64" in s["markdown"]

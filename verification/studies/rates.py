@@ -13,8 +13,9 @@ The order claim is fitted where the error decreases regularly (:func:`regular_fi
 finest three points of the finest run of steps whose local order reaches 2(p-1) - STEP_SLACK,
 above ERROR_FLOOR. A fit over the finest points alone is not sound for the bulk fluid: its rate
 errors change sign within the asymptotic range (degree 5, l = 8: +1.08e-8 at 48 elements,
--4.84e-9 at 64, +2.10e-11 at 96), so |error| stalls on one step (local order 2.8 from 48 to 64)
-and drops on the next (13.4 from 64 to 96). Measured with a finer single-layer quadrature
+-4.84e-9 at 64, +2.10e-11 at 96; -3.90e-9 at 64 with the pole radial tractions dropped from the
+single layer), so |error| stalls on one step (local order 2.8 to 3.5 from 48 to 64) and drops on
+the next (13 to 14 from 64 to 96). Measured with a finer single-layer quadrature
 (nouter = degree + 6, half the tanh-sinh step) the errors are the same to three digits, so this
 is the discretisation's, not the quadrature's. The irregular steps beyond the fitted range and
 the sign changes are printed in the table and the section's text.
