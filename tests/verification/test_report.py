@@ -138,3 +138,15 @@ def test_a_failing_case_does_not_fail_its_section(tmp_path, monkeypatch, serial)
     assert fails[0]["claim"] in md and "KeyError: 'degree'" in md
     assert data["header"]["runner"].startswith("serial" if serial else "local cluster")
     assert all(s["case_seconds"] > 0 for s in data["sections"])
+
+
+def test_partial_outputs_after_each_section(quick_report, tmp_path):
+    """What a long run leaves after each section: summary.md and results.json, INCOMPLETE."""
+    out, _ = quick_report
+    sections = json.loads((out / "results.json").read_text())["sections"][:1]
+    report._write_partial(tmp_path, "full", "serial", 0.0, "0 0 0", True, sections, 8)
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["verdict"] == "INCOMPLETE (1 of 8 sections done)"
+    assert [s["name"] for s in data["sections"]] == ["equilibrium"]
+    md = (tmp_path / "summary.md").read_text()
+    assert "**INCOMPLETE (1 of 8 sections done)**" in md and "Equilibrium shapes" in md
