@@ -19,7 +19,13 @@ that is not installed, or raises, becomes a section that says so (the report is 
 
 Every case of every section runs through :mod:`verification.sweeps`: one Dask ``LocalCluster``
 (2 worker processes x 1 thread) for the whole report by default, an existing scheduler with
-``--scheduler``, or a plain loop with ``--serial``; the results do not depend on which.
+``--scheduler``, or a plain loop with ``--serial``; the results do not depend on which. With a
+cluster every section's cases are submitted at the start (:class:`verification.sweeps.Sweep`),
+so the workers run later sections' cases while this process summarises earlier ones. A case
+that raises does not fail its section: it is recorded as failed (the exception's one-line
+message) and the study's summarise reports it as a FAIL claim and draws the other results.
+After each section ``summary.md`` and ``results.json`` hold the sections done so far (verdict
+INCOMPLETE), so an interrupted long run leaves what it did.
 Every number written comes from this invocation. The exit status is 0 once the report is
 written, or with ``--strict`` 1 if any claim failed or a present study raised.
 """
