@@ -577,7 +577,7 @@ def volume_flux(layer: SingleLayer, P=None, curve=None) -> np.ndarray:
 
 
 def bulk_damping(layer: SingleLayer, P=None, curve=None, mu_b: float = 1.0, deflation: float = 1.0,
-                 return_parts: bool = False):
+                 return_parts: bool = False, pole_traction: bool = False):
     """(2n, 2n) bulk damping D_st = C A_c^-1 C, W = Pdot^T D_st Pdot / 2 = mu_b ∫ D:D dV.
 
     A is the Galerkin single layer, symmetrised (A + A^T)/2 (its antisymmetric part is quadrature
@@ -595,25 +595,30 @@ def bulk_damping(layer: SingleLayer, P=None, curve=None, mu_b: float = 1.0, defl
     Conditioning (measured on the stomatocyte v = 0.55, 24 quintic elements): the radial traction
     functions at the poles, N_0 e_r and N_{n-1} e_r, live where r ~ 0 and have diagonal entries
     ~6e-8 of the largest (0.19); the smallest eigenvalue of A_c is ~2e-9 of the largest. The
-    Cholesky factorisation fails (LinAlgError) if an iterate moves far enough from the admissible
-    curves to make one of them non-positive; it was seen once, in a Newton stage of a strongly
-    quenched stomatocyte (c0 0 -> 1) at t = 1.34 mu_b R0^3 / kappa. A remedy not applied here:
-    drop the two pole radial traction functions (a regular axisymmetric traction has q_r = 0 on
-    the axis).
+    Cholesky factorisation failed (LinAlgError) when an iterate made one of them non-positive:
+    in a Newton stage of a strongly quenched stomatocyte (c0 0 -> 1) at t = 1.34 mu_b R0^3 /
+    kappa, and on the stomatocyte c0 0.2 -> 0 with the ALE mesh near t = 1.1 s. So the two pole
+    radial traction functions are dropped (a regular axisymmetric traction has q_r = 0 on the
+    axis): A_c and C are restricted to the other traction functions (``pole_traction=True``
+    keeps them, as before).
     """
     from scipy.linalg import cho_factor, cho_solve
 
     A = layer.matrix(P, curve, mu_b=mu_b)
     A = 0.5 * (A + A.T)
     C = layer.coupling(P, curve)
+    n = layer.basis.n
+    S = C[:n, :n].sum()  # ∫ (sum_i N_i)(sum_k N_k) dS = area
+    keep = np.arange(2 * n) if pole_traction else np.setdiff1d(np.arange(2 * n), [0, n - 1])
     if deflation:
         b = volume_flux(layer, P, curve)
-        S = C[: layer.basis.n, : layer.basis.n].sum()  # ∫ (sum_i N_i)(sum_k N_k) dS = area
         R = np.sqrt(S / (4.0 * np.pi))
         A = A + (deflation * 2.0 * R / (3.0 * mu_b * S)) * np.outer(b, b)
-        D = C @ cho_solve(cho_factor(A), C)
+        Ck = C[keep]
+        D = Ck.T @ cho_solve(cho_factor(A[np.ix_(keep, keep)]), Ck)
     else:
-        D = C @ np.linalg.solve(A, C)
+        Ck = C[keep]
+        D = Ck.T @ np.linalg.solve(A[np.ix_(keep, keep)], Ck)
     D = 0.5 * (D + D.T)
     return (D, A, C) if return_parts else D
 

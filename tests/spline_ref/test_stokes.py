@@ -260,7 +260,7 @@ def test_volume_flux_is_the_volume_gradient():
 
 def test_bulk_damping_drag_and_definiteness():
     """Pdot = rigid translation U e_z of the sphere: Pdot^T D_st Pdot = F U = 6 pi mu_b R U^2;
-    D_st is symmetric positive definite; its restriction to volume-conserving velocities does not
+    D_st is symmetric positive definite on the pole-regular velocities; its restriction to volume-conserving velocities does not
     depend on the deflation constant (to discretisation error)."""
     mu_b = 0.7
     out = []
@@ -274,9 +274,14 @@ def test_bulk_damping_drag_and_definiteness():
         D1 = St.bulk_damping(sl, P, mu_b=mu_b, deflation=1.0)
         D2 = St.bulk_damping(sl, P, mu_b=mu_b, deflation=10.0)
         drag = ez @ D1 @ ez / (6 * np.pi * mu_b * R) - 1
-        ev = np.linalg.eigvalsh(D1)
-        Z = np.linalg.svd(St.volume_flux(sl, P)[None, :])[2][1:].T  # volume-conserving basis
-        dc = np.linalg.norm(Z.T @ (D1 - D2) @ Z) / np.linalg.norm(Z.T @ D1 @ Z)
+        # positive definite on the pole-regular velocities (rdot = 0 at the poles: the two pole
+        # radial traction functions are dropped, so D_st is singular in those two directions)
+        keep = np.setdiff1d(np.arange(2 * n), [0, n - 1])
+        ev = np.linalg.eigvalsh(D1[np.ix_(keep, keep)])
+        # volume-conserving pole-regular basis
+        Z = np.linalg.svd(St.volume_flux(sl, P)[None, keep])[2][1:].T
+        Dk1, Dk2 = D1[np.ix_(keep, keep)], D2[np.ix_(keep, keep)]
+        dc = np.linalg.norm(Z.T @ (Dk1 - Dk2) @ Z) / np.linalg.norm(Z.T @ Dk1 @ Z)
         out.append((abs(drag), ev[0] / ev[-1], dc))
     drag, ratio, dc = np.array(out).T
     assert drag[-1] < 1e-9 and np.all(drag[1:] < drag[:-1])
