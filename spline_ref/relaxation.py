@@ -19,11 +19,17 @@ before the projection is recorded per step. Under membrane viscosity the local i
 enforced on the velocity only (its distribution is not projected).
 
 Mesh motion: ``[discretization] mesh = "material"`` (default) integrates the physical control
-point velocity; ``"normal"`` is an arbitrary Lagrangian-Eulerian option (:func:`mesh_velocity`):
-the control points move with the normal part of the physical velocity only. The membrane fluid
-is incompressible and uniform, so the shape alone is the state and the mesh may slide. The slip
-is constrained to leave the rates of E, S (and V) those of the physical motion, so the energy
-identity dE/dt = -2 W holds for the mesh motion to the integrator's accuracy.
+point velocity; ``"normal"`` and ``"adaptive"`` are arbitrary Lagrangian-Eulerian options
+(:func:`mesh_velocity`). The membrane fluid is incompressible and uniform, so the shape alone is
+the state and the mesh may slide. ``"normal"``: the control points move with the normal part of
+the physical velocity only. ``"adaptive"``: they follow the material and slide back toward the
+initial mesh's distribution of graded arc length (:func:`redistribution_velocity`, the statics'
+neck grading for a necked shape) in about one viscous time. In both the slip is constrained to
+leave the rates of E, S (and V) those of the physical motion, so the energy identity
+dE/dt = -2 W holds for the mesh motion to the integrator's accuracy. Measured on the
+constant-volume stomatocyte (v = 0.55, c0 0.2 -> 0, membrane viscosity, 24 elements): the
+material mesh and the normal one lock at e 7e-5 above the reference equilibrium (the inextensible
+flow's discrete stationary states include ill-distributed meshes); the adaptive one does not.
 """
 from __future__ import annotations
 
@@ -138,30 +144,100 @@ class Projection:
 # ------------------------------------------------------------------------------ mesh motion
 #: weight of the tangential mesh velocity against the normal mismatch (mesh = "normal")
 MESH_TANGENTIAL_WEIGHT = 1e-2
+#: rate of the ALE mesh redistribution, 1 / (reduced time): the graded arc length of the knots
+#: relaxes toward its target distribution in about one viscous time. A rate proportional to the
+#: speed of the shape (tried first) makes the flow's right-hand side strongly curved where the
+#: shape creeps (FD Jacobian differences of 2 %, against 1e-4 without) and Radau's Newton fails
+MESH_RELAXATION = 1.0
 
 
-def mesh_velocity(basis: SplineBasis, P, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None):
+def mesh_grading(basis: SplineBasis, P) -> tuple[float, float]:
+    """Radial monitor (ell, delta) for the ALE mesh of a shape: the statics' neck grading
+    (:data:`spline_ref.statics.NECK_GRADING`, last step) if the shape has a neck narrower than
+    :data:`spline_ref.statics.NARROW_NECK`, else none (ell = 0: arc length)."""
+    from .shapes import describe
+    from .statics import NARROW_NECK, NECK_GRADING
+
+    neck = describe(basis, P)["neck_radius"]
+    if neck is not None and neck <= NARROW_NECK:
+        return NECK_GRADING[-1]
+    return (0.0, 1.0)
+
+
+def graded_length(geom: Geometry, grading=(0.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
+    """sigma (elements + 1,) at the knots and m (elements, nquad): sigma(u) = ∫_0^u m(r) a du with
+    the monitor m(r) = sqrt(1 + ell^2 / (r^2 + delta^2)) of
+    :func:`spline_ref.functionals.parametrisation_density` (ell = 0: m = 1, arc length)."""
+    ell, delta = grading
+    m = np.sqrt(1.0 + ell * ell / (geom.r**2 + delta * delta))
+    seg = (m * geom.a * geom.basis.w).sum(axis=1)
+    return np.concatenate([[0.0], np.cumsum(seg)]), m
+
+
+def redistribution_velocity(geom: Geometry, rate: float, grading=(0.0, 1.0),
+                            target=None) -> np.ndarray:
+    """(elements, nquad) tangential velocity (along dC/du) that moves the knots toward a target
+    distribution of graded arc length.
+
+    ``target`` (elements + 1,): fractions sigma(u_k) / sigma(1) to reach, from 0 to 1 (default
+    uniform, k / elements; the ALE model keeps its initial mesh's fractions). The deviation
+    d_k = sigma(1) target_k - sigma(u_k) (:func:`graded_length`, zero at the poles) is
+    interpolated linearly within the spans; a point moved along the curve by ds changes sigma
+    by m ds, so v_t = rate d / m relaxes d at ``rate``."""
+    basis = geom.basis
+    ne = basis.elements
+    sigma, m = graded_length(geom, grading)
+    if target is None:
+        target = np.arange(ne + 1) / ne
+    d = sigma[-1] * np.asarray(target) - sigma
+    xi = basis.u * ne - np.arange(ne)[:, None]  # position in the span, [0, 1]
+    dq = d[:-1, None] * (1.0 - xi) + d[1:, None] * xi
+    return rate * dq / m
+
+
+def mesh_velocity(basis: SplineBasis, P, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None,
+                  grading=None, relaxation: float = MESH_RELAXATION, target=None,
+                  material: bool = False):
     """Arbitrary Lagrangian-Eulerian mesh velocity U (2n,) for the physical velocity V (2n,):
     the pole-regular spline velocity minimising
-    (1/2) ∫ ((U - V) . n)^2 dS + (weight / 2) ∫ (U . t)^2 dS,
+    (1/2) ∫ ((U - V) . n)^2 dS + (weight / 2) ∫ (U . t - w)^2 dS,
     i.e. the shape moves with V's normal velocity (to the spline space's accuracy) while the
-    control points do not follow the material tangentially. ``keep`` (2n, k): gradients g_j of
-    functionals whose rates must be those of the physical motion, g_j . U = g_j . V (the energy,
-    area and volume: then dE/dt = -2 W holds exactly for the mesh motion too, and the slip of
-    the mesh changes neither area nor volume to first order). Solves the KKT system
-    [[Dn + weight Dt, C^T, G], [C, 0, 0], [G^T, 0, 0]] [U, mu, nu] = [Dn V, 0, G^T V],
-    C the pole rows."""
-    from .dissipation import l2_normal, l2_tangential
+    control points do not follow the material tangentially: they slide with w, which is zero
+    (``grading=None``) or :func:`redistribution_velocity` at the rate ``relaxation`` toward
+    the ``target`` fractions of graded arc length for the monitor ``grading`` = (ell, delta)
+    (without it the mesh of a long run with large shape changes degenerates: on the free
+    stomatocyte the speed |C'| came to vary 45-fold and the steps collapsed).
+    ``keep`` (2n, k): gradients g_j of functionals whose rates must be those of the physical
+    motion, g_j . U = g_j . V (the energy, area and volume: then dE/dt = -2 W holds exactly for
+    the mesh motion too, and the slip of the mesh changes neither area nor volume to first
+    order). Solves the KKT system
+    [[Dn + weight Dt, C^T, G], [C, 0, 0], [G^T, 0, 0]] [U, mu, nu] = [Dn V + weight b, 0, G^T V],
+    C the pole rows, b = ∫ w (N t) dS.
+
+    ``material=True`` (mesh = "adaptive"): the tangential target is V . t + w, i.e. the control
+    points follow the material and slide by w only. The keep constraints then correct the
+    slip alone; with the normal-only mesh they must also cancel the energy change of the
+    dropped tangential velocity, and near a well-resolved equilibrium (where dE/dP lies almost
+    in the span of dS/dP and dV/dP) that correction becomes ill-conditioned: on the
+    stomatocyte at 32 elements the linearised flow grew a complex pair with Re = +7 / tau and
+    Radau's steps shrank 10-fold."""
+    from .dissipation import l2_normal, l2_tangential, rows
 
     geom = Geometry(basis, P)
     Dn = l2_normal(geom)
-    A = Dn + weight * l2_tangential(geom)
+    Dt = l2_tangential(geom)
+    A = Dn + weight * Dt
     C = pole_rows(basis.n)
     G = np.zeros((V.size, 0)) if keep is None else np.asarray(keep).reshape(V.size, -1)
     B = np.concatenate([C.T, G], axis=1)
     m = B.shape[1]
     K = np.block([[A, B], [B.T, np.zeros((m, m))]])
-    rhs = np.concatenate([Dn @ V, np.zeros(C.shape[0]), G.T @ V])
+    f = Dn @ V + (weight * (Dt @ V) if material else 0.0)
+    if grading is not None and relaxation > 0.0:
+        w = redistribution_velocity(geom, relaxation, grading, target)
+        dens = 2.0 * np.pi * geom.r * geom.a
+        f = f + weight * F.assemble_vector(geom, rows(geom)["vt"] * (dens * w))
+    rhs = np.concatenate([f, np.zeros(C.shape[0]), G.T @ V])
     sol = np.linalg.solve(K, rhs)
     return sol[: V.size]
 
@@ -199,9 +275,15 @@ class SplineModel:
                        mu_hat=mat.l2_friction * mat.radius**4 / (mat.kappa * tau),
                        mu=mat.membrane_viscosity * mat.radius**2 / (mat.kappa * tau),
                        mu_b=mat.bulk_viscosity * mat.radius**3 / (mat.kappa * tau))
-        self.ale = sc.discretization.mesh == "normal"
+        self.ale = sc.discretization.mesh in ("normal", "adaptive")
+        self.adaptive = sc.discretization.mesh == "adaptive"
         self.energy = F.energy(C0=self.c0)
         if P0 is not None:
+            self.grading = mesh_grading(self.basis, P0) if self.adaptive else None
+            self.mesh_target = None
+            if self.adaptive:  # the mesh keeps the initial mesh's distribution of graded length
+                sigma = graded_length(Geometry(self.basis, P0), self.grading)[0]
+                self.mesh_target = sigma / sigma[-1]
             self.V_init = Geometry(self.basis, P0).volume
             # local inextensibility with a material mesh: the local area distribution is an
             # invariant of the flow, restored with the global one (not under ALE motion, where
@@ -219,7 +301,9 @@ class SplineModel:
             keep = [self.energy.gradient(g), F.area().gradient(g)]
             if self.volume or "stokes" in self.kw["dissipation"]:
                 keep.append(F.volume().gradient(g))
-            Pdot = mesh_velocity(self.basis, P, Pdot, keep=np.array(keep).T)
+            Pdot = mesh_velocity(self.basis, P, Pdot, keep=np.array(keep).T,
+                                 grading=self.grading, target=self.mesh_target,
+                                 material=self.adaptive)
         return Pdot, W
 
     def project(self, P):

@@ -25,7 +25,7 @@ A scene file (issue 5, item 6; every table and key optional, defaults below)::
     [discretization]
     elements = 48
     degree = 4                           # >= 3
-    mesh = "material"                    # or "normal" (ALE: mesh moves with v_n only; extension)
+    mesh = "material"                    # or "normal" | "adaptive" (ALE; extension)
     [integrator]
     method = "bdf2"                      # euler|rk4|rk23|rk45|cash-karp|dop853|bdf2|radau
     rtol = 1e-6
@@ -54,6 +54,8 @@ from pathlib import Path
 SHAPES = ("sphere", "ellipsoid", "mode", "equilibrium")
 BRANCHES = ("prolate", "oblate", "stomatocyte", "pear")
 DISSIPATIONS = ("l2", "membrane", "stokes")
+#: mesh motions of [discretization] mesh
+MESHES = ("material", "normal", "adaptive")
 #: integrator names a scene may ask for (see :mod:`vesicle_common.integrators`)
 METHODS = ("euler", "rk4", "rk23", "rk45", "cash-karp", "dop853", "bdf2", "radau")
 FIXED_STEP = ("euler", "rk4")
@@ -93,7 +95,8 @@ class Discretization:
     elements: int = 48
     degree: int = 4
     #: "material": control points move with the physical velocity; "normal": ALE, they move
-    #: with its normal part only (spline_ref.relaxation.mesh_velocity)
+    #: with its normal part only; "adaptive": ALE, they follow the material and slide back
+    #: toward the initial mesh's distribution (spline_ref.relaxation.mesh_velocity)
     mesh: str = "material"
 
 
@@ -258,7 +261,7 @@ def _discretization(t) -> Discretization:
     _unknown("discretization", t, ("elements", "degree", "mesh"))
     kw = {}
     if "mesh" in t:
-        kw["mesh"] = _choice("[discretization] mesh", t["mesh"], ("material", "normal"))
+        kw["mesh"] = _choice("[discretization] mesh", t["mesh"], MESHES)
     if "elements" in t:
         kw["elements"] = _integer("[discretization] elements", t["elements"], 4)
     if "degree" in t:
