@@ -135,10 +135,10 @@ BODY_FLOOR = 1e-6
 STALL_RATIO = 1e-2
 #: a run whose step sizes (median of the last COLLAPSE_STEPS) fall below COLLAPSE_RATIO of the
 #: largest accepted step has met a finite-time singularity (e.g. a neck or tube pinching): it
-#: stops as "failed: step-size collapse" instead of crawling to max_wall (stomatocyte-l2: steps
+#: stops as "failed: step-size collapse" instead of crawling to max_wall (stomatocyte-l2-free: steps
 #: from 6.8e-6 s down to 2e-10 s while its invagination thins to a tube of radius < 0.06 R0)
 #: Both conditions must hold: the steps are also below COLLAPSE_STEP viscous times (a fast but
-#: regular transition shrinks the steps too: the ALE stomatocyte-membrane's snap-through at
+#: regular transition shrinks the steps too: the ALE stomatocyte-membrane-free's snap-through at
 #: t = 2.4 s takes steps of 1e-6 s = 2e-5 tau after steps of 1e-2 s; the L2 stomatocyte's
 #: singularity goes below 7e-8 tau)
 COLLAPSE_STEPS = 100
@@ -575,7 +575,8 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
                            "residual_kind": "RMS of log(e - e_inf) about the line"},
         "t_end_s": float(T[-1] * tau), "t_end_reduced": float(T[-1]),
         "steps": solver.nsteps, "rejected": solver.nrejected, "nfev": solver.nfev,
-        "njev": solver.njev, "outputs": int(T.size), "resumed": resumed,
+        "njev": solver.njev, "newton_model_errors": solver.nstage_errors,
+        "outputs": int(T.size), "resumed": resumed,
         "energy_identity_error": per, "energy_identity_intervals": nint,
         "energy_identity_error_cumulative": cum,
         "energy_identity_error_body": body,

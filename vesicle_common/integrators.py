@@ -154,6 +154,9 @@ class Integrator:
     def name(self):
         return type(self).__name__.lower()
 
+    #: Newton iterates on which the model raised one of STAGE_ERRORS (treated as failed Newton)
+    nstage_errors = 0
+
     def eval(self, t, y):
         self.nfev += 1
         return np.asarray(self.fun(t, y), dtype=float)
@@ -365,6 +368,14 @@ class DOP853(EmbeddedRK):
 
 
 # ---------------------------------------------------------------------------- implicit method
+#: exceptions of the model on a Newton iterate of an implicit method that make the iteration fail
+#: (the step is then retried with a fresh Jacobian, then halved) instead of ending the run: an
+#: iterate far from the accepted states can leave the admissible curves (r < 0 near a pole, a
+#: single layer that is no longer positive definite; seen on the ALE stomatocyte under the bulk
+#: fluid at t = 1.26 s). An exception at an accepted state still ends the run.
+STAGE_ERRORS = (np.linalg.LinAlgError, ValueError, FloatingPointError, ZeroDivisionError)
+
+
 def fd_jacobian(fun, t, y, f0):
     """(n, n) forward-difference Jacobian of fun(t, .) at y (f0 = fun(t, y))."""
     n = y.size
@@ -426,7 +437,11 @@ class BDF2(Integrator):
         y = y_guess.copy()
         lu = lu_factor(np.eye(y.size) - c * self.J)
         for _ in range(self.newton_maxiter):
-            dy = lu_solve(lu, rhs + c * self.eval(t_new, y) - y)
+            try:
+                dy = lu_solve(lu, rhs + c * self.eval(t_new, y) - y)
+            except STAGE_ERRORS:  # an iterate the model cannot evaluate: Newton failed
+                self.nstage_errors += 1
+                break
             y = y + dy
             if not np.all(np.isfinite(y)):
                 break
@@ -553,7 +568,11 @@ class Radau(Integrator):
         tol = max(10 * EPS / self.rtol, min(0.03, self.rtol ** 0.5))
         old = None
         for k in range(self.newton_maxiter if self.adaptive else 4 * self.newton_maxiter):
-            Fz = np.array([self.eval(t + c * h, y + z) for c, z in zip(self.C, Z)])
+            try:
+                Fz = np.array([self.eval(t + c * h, y + z) for c, z in zip(self.C, Z)])
+            except STAGE_ERRORS:  # an iterate the model cannot evaluate: Newton failed
+                self.nstage_errors += 1
+                break
             res = h * (self.A @ Fz) - Z
             dZ = lu_solve(lu, res.ravel()).reshape(3, n)
             Z = Z + dZ

@@ -265,3 +265,28 @@ def test_projection_hook_and_extend():
     while integ.status == "running":
         integ.step()
     assert integ.t == 2.0 and integ.nsteps > n1 and abs(integ.y[0] - np.exp(-2)) < 1e-4
+
+
+@pytest.mark.parametrize("method", ["bdf2", "radau"])
+def test_model_error_on_a_newton_iterate_fails_the_iteration_not_the_run(method):
+    """A model that cannot be evaluated on a Newton iterate (as when an iterate's curve crosses
+    the axis) makes that iteration fail; the step is retried and the run ends with the right
+    answer. Here the model raises once, on its 8th evaluation (inside the first Newton solve)."""
+    from vesicle_common import integrators as I
+
+    calls = {"n": 0}
+
+    def f(t, y):
+        calls["n"] += 1
+        if calls["n"] == 8:
+            raise ValueError("not admissible")
+        return -50.0 * (y - np.cos(t))
+
+    solver = I.METHODS[method](f, 0.0, np.array([1.0]), 2.0, rtol=1e-8, atol=1e-10)
+    while solver.status == "running":
+        solver.step()
+    assert solver.status == "finished" and solver.nstage_errors == 1
+    # y' = -50 (y - cos t), y(0) = 1
+    exact = (2500 * np.cos(2.0) + 50 * np.sin(2.0) - 2500 * np.exp(-100.0)) / 2501 \
+        + np.exp(-100.0)
+    assert abs(solver.y[0] - exact) < 1e-6
