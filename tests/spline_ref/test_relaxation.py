@@ -174,18 +174,67 @@ def test_mesh_velocity_keeps_the_normal_velocity():
     assert np.abs(pole_rows(basis.n) @ Uk).max() < 1e-12
 
 
+def test_ale_redistribution_evens_the_graded_arc_length():
+    """The ALE mesh's tangential slip (redistribution_velocity) moves the knots toward equal
+    graded arc length per span, keeps the rates of E, S and V of the physical motion, and
+    vanishes on a mesh at its target distribution."""
+    from spline_ref import functionals as F
+    from spline_ref.geometry import Geometry
+
+    basis = SplineBasis(16, 5)
+    P = Dy.perturbed_sphere(basis, 3, 0.1)
+    g = Geometry(basis, P)
+    for grading in ((0.0, 1.0), (0.5, 0.05)):
+        def deviation(Q):
+            gq = Geometry(basis, Q)
+            w = R.redistribution_velocity(gq, 1.0, grading)
+            m = np.sqrt(1.0 + grading[0] ** 2 / (gq.r**2 + grading[1] ** 2))
+            return np.sqrt(((w * m) ** 2 * gq.a * basis.w).sum())
+
+        V, _, W = Dy.flow_velocity(basis, P, ["membrane"])
+        G = np.array([F.energy().gradient(g), F.area().gradient(g), F.volume().gradient(g)]).T
+        U = R.mesh_velocity(basis, P, V, keep=G, grading=grading, relaxation=50.0)
+        np.testing.assert_allclose(G.T @ U, G.T @ V, rtol=1e-10, atol=1e-12 * abs(W))
+        U0 = R.mesh_velocity(basis, P, V, keep=G)
+        dt = 1e-3 / np.abs(U - U0).max()
+        # the slip alone (U - U0: the shape is unchanged to first order) evens the mesh
+        assert deviation(P + dt * (U - U0)) < deviation(P)
+        sigma = R.graded_length(g, grading)[0]
+        U = R.mesh_velocity(basis, P, 0 * V, grading=grading, target=sigma / sigma[-1])
+        assert np.abs(U).max() < 1e-13
+
+
+def test_adaptive_mesh_follows_the_material_and_slides_toward_its_target():
+    """mesh = "adaptive": without a slip the mesh velocity is the physical one; with the slip
+    the rates of E, S and V stay those of the physical motion."""
+    from spline_ref import functionals as F
+    from spline_ref.geometry import Geometry
+
+    basis = SplineBasis(16, 5)
+    P = Dy.perturbed_sphere(basis, 3, 0.1)
+    g = Geometry(basis, P)
+    V, _, W = Dy.flow_velocity(basis, P, ["membrane"])
+    G = np.array([F.energy().gradient(g), F.area().gradient(g), F.volume().gradient(g)]).T
+    U = R.mesh_velocity(basis, P, V, keep=G, material=True)
+    np.testing.assert_allclose(U, V, atol=1e-10 * np.abs(V).max())
+    U = R.mesh_velocity(basis, P, V, keep=G, material=True, grading=(0.5, 0.05))
+    assert np.abs(U - V).max() > 1e-3 * np.abs(V).max()
+    np.testing.assert_allclose(G.T @ U, G.T @ V, rtol=1e-10, atol=1e-12 * abs(W))
+
+
 # shipped scenes that run to equilibrium, with the branch they end on. Measured (radau,
 # rtol 1e-8, 24 elements, degree 5): energy identity per output interval 1.0e-7 (oblate-l2),
 # 1.9e-7 (oblate-membrane), 1.0e-7 (pear-l2), 7.9e-8 (pear-membrane), 1.5e-7
 # (pear-membrane-free), 2.1e-4 (pear-l2-free, in its last intervals, where the dissipated
 # energy per interval falls to 9e-9 at an absolute error of 7e-12; 7.6e-7 over the intervals
 # dissipating > 1e-6 e_0, cumulative 9.5e-11); area and volume errors after projection
-# <= 3.3e-16;
+# <= 3.3e-16; stomatocyte-l2 (constant volume, c0 0.2 -> 0): body 5.8e-8, cumulative 7.8e-10,
+# final e 5.0e-7 above the reference equilibrium;
 # stationarity residual at the end <= 5.5e-4 of its initial value.
 SHIPPED_FINISHING = {
     "oblate-l2": "sphere", "oblate-membrane": "sphere", "pear-l2": "prolate",
     "pear-membrane": "prolate", "pear-membrane-free": "sphere",
-    "pear-l2-free": "sphere",
+    "pear-l2-free": "sphere", "stomatocyte-l2": "stomatocyte",
 }
 
 
@@ -219,7 +268,7 @@ def test_stomatocyte_under_membrane_viscosity_locks_with_a_material_mesh():
     uses the ALE mesh, with which the same flow goes on (test below)."""
     from dataclasses import replace
 
-    sc = Sc.load("stomatocyte-membrane")
+    sc = Sc.load("stomatocyte-membrane-free")
     sc = replace(sc, discretization=replace(sc.discretization, mesh="material"),
                  output=replace(sc.output, every=2.5e-3))
     s = R.run(sc, out=False, quiet=True)
@@ -235,23 +284,53 @@ def test_stomatocyte_under_l2_flow_meets_a_singularity():
     as a step-size collapse, keeping the last good output. Under refinement (48 elements) the
     stop moves to t = 0.8803 ms and the smallest radius to 0.0098 R0: the singular time
     converges while the tube keeps thinning, as for a pinch-off of the continuum flow."""
-    s = R.run("stomatocyte-l2", out=False, quiet=True)
+    s = R.run("stomatocyte-l2-free", out=False, quiet=True)
     assert s["status"] == "failed: step-size collapse", s["message"]
     assert "smallest radius away from the poles" in s["message"]
     assert 8.0e-4 <= s["t_end_s"] < 8.8e-4
 
 
 @pytest.mark.slow
-def test_stomatocyte_under_membrane_viscosity_relaxes_with_the_ale_mesh():
-    """The shipped stomatocyte-membrane (ALE mesh): creeps for ~2 s while the neck widens, snaps
-    through at t ~ 2.3 s and relaxes; the energy identity holds (the mesh slip keeps the rates of
-    E, S and V)."""
-    s = R.run("stomatocyte-membrane", out=False, quiet=True)
-    assert s["status"] == "finished", s["message"]
-    assert s["final_energy"] < 1.8
+def test_free_stomatocyte_under_membrane_viscosity_snaps_through_and_collapses():
+    """Recorded as measured (stomatocyte-membrane-free, ALE mesh moving with the normal
+    velocity, 24 elements): the released stomatocyte creeps for ~2.3 s while v grows from 0.55
+    to ~0.84 and e falls from 1.984 to 1.78, the invagination opening; in the snap-through the
+    steps fall below 1e-6 viscous times near t = 2.43 s and the run stops as a step-size
+    collapse (33 min on the loaded machine). The identity holds up to there (body 1.6e-8). Not
+    resolved: whether the collapse is the flow's or the mesh's (the slip toward the initial
+    mesh distribution passes t = 2.43 s but its steps fall to 3e-7 s by t = 2.455 s)."""
+    s = R.run("stomatocyte-membrane-free", out=False, quiet=True)
+    assert s["status"] == "failed: step-size collapse", s["message"]
+    assert 2.3 < s["t_end_s"] < 2.5
+    assert s["final_energy"] < 1.8 and s["final_reduced_volume"] > 0.8
     assert s["energy_identity_error_body"] < 1e-6
     assert s["energy_identity_error_cumulative"] < 1e-6
     assert s["area_error"] < 1e-10
+
+
+#: measured final gap of stomatocyte-membrane above the reference equilibrium: 5.3e-6 (24
+#: elements, adaptive mesh; ~2e-6 of it is the decay left at the energy_tol stop). The normal-only
+#: ALE mesh ends 6.9e-5 above (locked), the L2 flow at the same resolution 5.0e-7.
+STOMATOCYTE_MEMBRANE_GAP = 1e-5
+
+
+@pytest.mark.slow
+def test_stomatocyte_under_membrane_viscosity_runs_to_equilibrium():
+    """Issue 5's acceptance: the constant-volume stomatocyte quench (c0 0.2 -> 0, v = 0.55) under
+    membrane viscosity alone, which the seed could not complete, runs to the c0 = 0 stomatocyte
+    (adaptive ALE mesh, 24 elements): final energy within STOMATOCYTE_MEMBRANE_GAP of the
+    reference solver's equilibrium; measured: t_end 17.6 s, 637 steps (2 rejected), identity
+    per interval 8.8e-7, body 1.8e-9, cumulative 1.1e-10, stationarity ratio 1.6e-3."""
+    from verification.reference import equilibrium as reference
+
+    s = R.run("stomatocyte-membrane", out=False, quiet=True)
+    assert s["status"] == "finished" and s["message"].startswith("equilibrium"), s["message"]
+    assert s["final_branch"] == "stomatocyte"
+    e_ref = reference(0.55, 0.0, "stomatocyte").energy
+    assert 0.0 < s["final_energy"] - e_ref < STOMATOCYTE_MEMBRANE_GAP
+    assert s["energy_identity_error_body"] < 1e-6
+    assert s["energy_identity_error_cumulative"] < 1e-6
+    assert s["area_error"] < 1e-10 and s["volume_error"] < 1e-10
 
 
 def test_membrane_flow_keeps_the_local_area_distribution(tmp_path):

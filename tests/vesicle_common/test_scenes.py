@@ -127,7 +127,8 @@ def test_shipped_scenes_load():
     own helper: whatever is in the folder must load, with a description for vesicle scenes)."""
     names = Sc.shipped()
     assert {"oblate-l2", "oblate-membrane", "pear-l2", "pear-membrane", "pear-l2-free",
-            "pear-membrane-free", "stomatocyte-l2", "stomatocyte-membrane"} <= set(names)
+            "pear-membrane-free", "stomatocyte-l2", "stomatocyte-membrane",
+            "stomatocyte-l2-free", "stomatocyte-membrane-free"} <= set(names)
     for name in names:
         s = Sc.load(name)
         assert s.name == name and Sc.load(name + ".toml") == s
