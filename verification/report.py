@@ -266,14 +266,18 @@ def _section(name, title, level, runner, out_root, verbose):
         folder.mkdir(parents=True, exist_ok=True)
         if verbose:
             print(f"== {sec['title']}", file=sys.stderr, flush=True)
-        sec["cases"] = len(module.cases(level))
+        # the cases the runner ran (a study's case list may change while a long run goes on,
+        # e.g. a scene file added: the results are zipped with the cases that were submitted)
+        cases = getattr(runner, "cases", None)
+        cases = list(module.cases(level)) if cases is None else cases
+        sec["cases"] = len(cases)
         results = runner(module)
         sec["results"] = results
         sec["failed_cases"] = sum(FAILED in r for r in results if isinstance(r, dict))
         t_sum = time.perf_counter()
         sec["wait_seconds"] = t_sum - t0
-        summary = module.summarise(results if name != NAME else
-                                   list(zip(module.cases(level), results)), folder)
+        summary = module.summarise(results if name != NAME else list(zip(cases, results)),
+                                   folder)
         sec["summary_seconds"] = time.perf_counter() - t_sum
         for f in summary.get("figures", []):
             f = dict(f)
@@ -347,12 +351,15 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
                 if isinstance(p, Exception):
                     raise p
                 return p.results()
+            if isinstance(pending[name], sweeps.Sweep):
+                runner.cases = pending[name].cases
             return runner
 
         for name in names:
             sec = _section(name, name, level, runner_for(name), out_root, not quiet)
             p = pending[name]
             if isinstance(p, sweeps.Sweep):
+                p.cancel()                 # a failed section's cases stop occupying the workers
                 sec["case_seconds"] = float(sum(t for t in p.case_seconds if t is not None))
             sections.append(sec)
             if name == NAME and sec["tables"]:

@@ -199,6 +199,11 @@ class Sweep:
         finally:
             bar.close()
 
+    def cancel(self) -> None:
+        """Cancel the cases still queued or running on the cluster (no-op when serial)."""
+        for fut in self.futures or ():
+            fut.cancel()
+
     def _collect(self, bar):
         from distributed import as_completed
 

@@ -150,3 +150,28 @@ def test_partial_outputs_after_each_section(quick_report, tmp_path):
     assert [s["name"] for s in data["sections"]] == ["equilibrium"]
     md = (tmp_path / "summary.md").read_text()
     assert "**INCOMPLETE (1 of 8 sections done)**" in md and "Equilibrium shapes" in md
+
+
+def test_section_uses_the_cases_that_were_submitted(tmp_path):
+    """A study whose case list changes after submission (a scene file added during a long run):
+    the section counts and zips the submitted cases, it does not call cases() again."""
+    calls = []
+
+    def cases(level):
+        calls.append(level)
+        raise ValueError("scene file changed")
+
+    mod = types.SimpleNamespace(NAME="x", TITLE="X", cases=cases,
+                                summarise=lambda results, out: {"claims": [
+                                    {"claim": f"{len(results)} results", "measured": 1,
+                                     "tolerance": None, "pass": True}]})
+
+    def runner(module):
+        return [{"a": 1}, {"a": 2}]
+
+    runner.cases = [{"a": 1}, {"a": 2}]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(studies, "load", lambda name: mod)
+        sec = report._section("x", "x", "full", runner, tmp_path, False)
+    assert sec["status"] == "ok" and sec["cases"] == 2 and not calls
+    assert sec["claims"][0]["claim"] == "2 results"
