@@ -104,17 +104,18 @@ def test_short_coupled_run_keeps_the_energy_identity():
 
 
 # ------------------------------------------------------------------------- shipped scenes (slow)
-#: measured (spline 16/4 for the pears, 24/4 for the stomatocytes; radau rtol 1e-8):
-#: pear-stokes finished, identity 4.1e-8; pear-membrane-stokes finished, 1.2e-7;
-#: stomatocyte-stokes / -membrane-stokes reach the discrete flow's rest state (W 2e-9, energy
-#: change 9e-11 per output interval, identity 4.4e-8 / 2.6e-7, area and volume 3e-16) but the
-#: driver's stationarity residual stays at 9.5e-2 of its initial value (> STALL_RATIO): the
-#: material parametrisation under-resolves the narrowing neck (final e 1.1e-3 above the graded
-#: statics equilibrium), so the driver reports "stalled"
-#: recorded as measured, asserted as such so that a change of behaviour shows (the issue-6
-#: acceptance item "run to equilibrium" is not met for these two)
-STALLS = ("stomatocyte-stokes", "stomatocyte-membrane-stokes")
-SCENES = ["pear-stokes", "pear-membrane-stokes", *STALLS]
+#: measured (spline 16/4 for the pears, 24/5 with the adaptive ALE mesh for the stomatocytes;
+#: radau rtol 1e-8): pear-stokes finished, identity 4.1e-8; pear-membrane-stokes finished,
+#: 1.2e-7; stomatocyte-membrane-stokes finished 5.2e-6 above the reference equilibrium,
+#: identity 5.0e-7 per interval (body 5.7e-10); stomatocyte-stokes finished 2.7e-6 above, 1.9e-7
+#: (body 3.4e-10; 458 of 1180 attempts rejected, 56 Newton iterates the model could not
+#: evaluate); area and volume 3e-16. With the material mesh
+#: the two stomatocytes stalled 1e-3 above the graded statics equilibrium.
+SCENES = ["pear-stokes", "pear-membrane-stokes", "stomatocyte-stokes",
+          "stomatocyte-membrane-stokes"]
+#: the stomatocytes' final e above the reference equilibrium (v = 0.55, c0 = 0): measured 5.2e-6
+#: (membrane + stokes); ~2e-6 of it is the decay left at the energy_tol stop
+STOMATOCYTE_GAP = 1e-5
 
 
 @pytest.mark.slow
@@ -126,7 +127,10 @@ def test_shipped_coupled_scene(name, tmp_path):
     assert s["energy_identity_error"] <= 1e-6
     assert s["area_error"] < 1e-10 and s["volume_error"] < 1e-10
     assert (tmp_path / "energy.png").exists() and (tmp_path / "shapes.png").exists()
-    if name in STALLS:
-        assert s["status"] == "stalled", s["message"]
-    else:
-        assert s["status"] == "finished", s["message"]
+    assert s["status"] == "finished", s["message"]
+    if name.startswith("stomatocyte"):
+        from verification.reference import equilibrium as reference
+
+        assert s["final_branch"] == "stomatocyte"
+        gap = s["final_energy"] - reference(0.55, 0.0, "stomatocyte").energy
+        assert 0.0 < gap < STOMATOCYTE_GAP
