@@ -7,5 +7,7 @@ parametrisation functionals with exact gradients and Hessians as scikit-fem form
 (the studies behind the slow tests), and the dynamics: ``assembly`` (dense vectorised assembly
 on the jet slots), ``dissipation`` (L2 and membrane-viscosity damping), ``dynamics`` (constraints,
 tension space, the KKT flow, ``modes``) and ``relaxation`` (the model the shared driver runs).
-The bulk fluid (stokes) is not implemented here.
+The bulk fluid: ``stokes`` (the single layer on the Hermite curve, with only the ring kernel and
+a quadrature rule taken from ``spline_ref.stokes``, and the bulk damping D_st), added to the flow
+by ``dynamics``.
 """

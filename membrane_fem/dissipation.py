@@ -95,7 +95,8 @@ def mu_tilde_for(dissipation) -> float:
 
 def coefficients(q, dissipation, mu_hat=1.0, mu=1.0) -> np.ndarray:
     """Sum of the local dissipations named in ``dissipation`` ("l2", "membrane"; the bulk fluid,
-    "stokes", is not implemented in membrane_fem)."""
+    "stokes", is not local: its damping D_st comes from :mod:`membrane_fem.stokes` and
+    :class:`membrane_fem.dynamics.FlowOperator` adds it)."""
     C = np.zeros((6, 6) + q.shape[1:])
     if "l2" in dissipation:
         C += l2_coefficients(q, mu_hat, mu_tilde_for(dissipation) * mu_hat)
