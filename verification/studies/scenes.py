@@ -1,7 +1,9 @@
 """The shipped scenes relaxed by the spline solver: energy identity, constraint drift, status.
 
 Every scene in ``vesicle_common/scene_files`` is run as shipped (``spline_ref.relaxation.run``)
-at ``full``; ``default`` runs the four that take under a minute each (:data:`DEFAULT`) and
+at ``full``; ``default`` runs the four that take under a minute each and stomatocyte-membrane,
+the constant-volume quench the seed could not complete (1 min quiet, 3 min at load 12;
+:data:`DEFAULT`), and
 ``quick`` the cheapest (:data:`QUICK`, oblate-l2: 8 s quiet, 20 s at load 10; pear-membrane
 needs the pear's statics first and took 70 s loaded). The runs write no surfaces, plots or
 checkpoints (only the trajectory the study reads). The others take 5 to 30 minutes on this 2-core machine
@@ -27,7 +29,7 @@ CONSTRAINT_TOLERANCE = 1e-10
 QUICK = ("oblate-l2",)
 #: points of each run's relaxation curve kept in the results (for the figure)
 CURVE_POINTS = 200
-DEFAULT = ("oblate-l2", "oblate-membrane", "pear-l2", "pear-membrane")
+DEFAULT = ("oblate-l2", "oblate-membrane", "pear-l2", "pear-membrane", "stomatocyte-membrane")
 
 
 def _names():
