@@ -90,3 +90,13 @@ def test_pear_l2_both_solvers_at_48_elements_meet_the_issue_targets():
     assert r["tau_difference"] < 1e-5
     assert r["energy_difference"] < 5e-9
     assert r["max_distance"] < 5e-6
+
+
+def test_summarise_reports_a_failed_case_and_keeps_the_rest(tmp_path):
+    """A case whose run_case raised (marked by the runner) becomes a FAIL claim naming it; the
+    other results are summarised as usual."""
+    from verification.sweeps import failed_result
+
+    bad = failed_result({"kind": "scene", "scene": "pear-l2"}, ValueError("boom"))
+    s = cc.summarise([bad], tmp_path)
+    assert any(not c["pass"] and "boom" in str(c["measured"]) for c in s["claims"])

@@ -293,10 +293,13 @@ def summarise(results: list[dict], out: Path) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from verification.studies import split_failed
+
     out = Path(out)
+    results, failed = split_failed(results)  # a case that raised: a FAIL claim naming it
     rates = [r for r in results if r["kind"] == "rates"]
     scenes = [r for r in results if r["kind"] == "scene"]
-    tables, claims, figures = [], [], []
+    tables, claims, figures = [], list(failed), []
     rows = []
     for r in rates:
         rows.append(["+".join(r["dissipation"]), r["tension"],
