@@ -314,26 +314,6 @@ def stationarity_residual(curve: HermiteCurve, x, c0: float, volume: bool) -> fl
     return float(np.linalg.norm(gE + G @ lam))
 
 
-def _check_stokes():
-    """ValueError (one line) unless membrane_fem.dynamics runs the bulk fluid: it must name
-    "stokes" in its DISSIPATIONS and build a FlowOperator with it (probed on a 4-element
-    sphere, before the statics of the initial shape are spent)."""
-    from membrane_fem import dynamics
-
-    if "stokes" not in getattr(dynamics, "DISSIPATIONS", ()):
-        raise ValueError("the bulk fluid (stokes) is not available in membrane_fem "
-                         "(membrane_fem.dynamics.DISSIPATIONS does not name it): use the "
-                         "spline solver")
-    probe = HermiteCurve(make_nodes(4))
-    try:
-        FlowOperator(probe, Flow(dissipation=("stokes",), volume=True))
-    except (ValueError, NotImplementedError, ImportError) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ValueError(msg if "stokes" in msg else
-                         f"the bulk fluid (stokes) is not available in membrane_fem: {msg}") \
-            from exc
-
-
 class FemModel:
     """The FEM flow of a scene, in the form :func:`vesicle_common.driver.run` integrates."""
 
@@ -344,8 +324,6 @@ class FemModel:
         if sc.discretization.mesh not in ("material", "normal"):
             raise ValueError(f"[discretization] mesh = {sc.discretization.mesh!r} is not "
                              f"supported by the fem solver (\"material\" or \"normal\")")
-        if "stokes" in sc.physics.dissipation:
-            _check_stokes()
         self.scene = sc
         self.c0 = sc.physics.c0
         self.volume = sc.physics.constrain_volume

@@ -468,16 +468,18 @@ def flow_damping(basis: SplineBasis, geom: Geometry, P, dissipation=("l2",), mu_
 
 def flow_velocity(basis: SplineBasis, P, dissipation=("l2",), C0: float = 0.0, kappa: float = 1.0,
                   volume: bool = False, drop: int = 1, mu_hat: float = 1.0, mu_tilde=None,
-                  mu: float = 1.0, mu_b: float = 1.0, coarsen: int = PRESSURE_COARSENING):
+                  mu: float = 1.0, mu_b: float = 1.0, coarsen: int = PRESSURE_COARSENING,
+                  geom: Geometry | None = None, gradient=None):
     """Velocity of the constrained gradient flow at the curve P.
 
     Solves the KKT system [[D, L], [L^T, 0]] [Pdot, lambda] = [-dE/dP, 0] (D of
     :func:`flow_damping`, L of :func:`flow_constraints`). ``dissipation`` may include ``stokes``
     (bulk fluid of viscosity ``mu_b`` inside and outside). Returns (Pdot (2n,), lambda (m,), W)
     with W the dissipation potential; along the flow dE/dt = dE/dP . Pdot = -2 W.
+    ``geom`` (the Geometry of P) and ``gradient`` (dE/dP) may be passed by a caller that has them.
     """
-    geom = Geometry(basis, P)
-    f = -F.energy(C0=C0, kappa=kappa).gradient(geom)
+    geom = Geometry(basis, P) if geom is None else geom
+    f = -(F.energy(C0=C0, kappa=kappa).gradient(geom) if gradient is None else gradient)
     D = flow_damping(basis, geom, P, dissipation, mu_hat=mu_hat, mu_tilde=mu_tilde, mu=mu,
                      mu_b=mu_b)
     L = flow_constraints(geom, dissipation, volume=volume, drop=drop, coarsen=coarsen)

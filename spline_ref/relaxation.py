@@ -197,7 +197,7 @@ def redistribution_velocity(geom: Geometry, rate: float, grading=(0.0, 1.0),
 
 def mesh_velocity(basis: SplineBasis, P, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None,
                   grading=None, relaxation: float = MESH_RELAXATION, target=None,
-                  material: bool = False):
+                  material: bool = False, geom: Geometry | None = None):
     """Arbitrary Lagrangian-Eulerian mesh velocity U (2n,) for the physical velocity V (2n,):
     the pole-regular spline velocity minimising
     (1/2) ∫ ((U - V) . n)^2 dS + (weight / 2) ∫ (U . t - w)^2 dS,
@@ -223,7 +223,7 @@ def mesh_velocity(basis: SplineBasis, P, V, weight: float = MESH_TANGENTIAL_WEIG
     Radau's steps shrank 10-fold."""
     from .dissipation import l2_normal, l2_tangential, rows
 
-    geom = Geometry(basis, P)
+    geom = Geometry(basis, P) if geom is None else geom
     Dn = l2_normal(geom)
     Dt = l2_tangential(geom)
     A = Dn + weight * Dt
@@ -295,15 +295,18 @@ class SplineModel:
                                          local=space, P0=P0)
 
     def velocity(self, P):
-        Pdot, _, W = Dy.flow_velocity(self.basis, P, **self.kw)
-        if self.ale:
-            g = Geometry(self.basis, P)
-            keep = [self.energy.gradient(g), F.area().gradient(g)]
-            if self.volume or "stokes" in self.kw["dissipation"]:
-                keep.append(F.volume().gradient(g))
-            Pdot = mesh_velocity(self.basis, P, Pdot, keep=np.array(keep).T,
-                                 grading=self.grading, target=self.mesh_target,
-                                 material=self.adaptive)
+        if not self.ale:
+            Pdot, _, W = Dy.flow_velocity(self.basis, P, **self.kw)
+            return Pdot, W
+        # one geometry and one energy gradient for the flow and the mesh motion
+        g = Geometry(self.basis, P)
+        gE = self.energy.gradient(g)
+        Pdot, _, W = Dy.flow_velocity(self.basis, P, **self.kw, geom=g, gradient=gE)
+        keep = [gE, F.area().gradient(g)]
+        if self.volume or "stokes" in self.kw["dissipation"]:
+            keep.append(F.volume().gradient(g))
+        Pdot = mesh_velocity(self.basis, P, Pdot, keep=np.array(keep).T, grading=self.grading,
+                             target=self.mesh_target, material=self.adaptive, geom=g)
         return Pdot, W
 
     def project(self, P):

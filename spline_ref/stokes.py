@@ -608,16 +608,15 @@ def bulk_damping(layer: SingleLayer, P=None, curve=None, mu_b: float = 1.0, defl
     A = 0.5 * (A + A.T)
     C = layer.coupling(P, curve)
     n = layer.basis.n
-    S = C[:n, :n].sum()  # ∫ (sum_i N_i)(sum_k N_k) dS = area
     keep = np.arange(2 * n) if pole_traction else np.setdiff1d(np.arange(2 * n), [0, n - 1])
+    Ck = C[keep]
     if deflation:
         b = volume_flux(layer, P, curve)
+        S = C[:n, :n].sum()  # ∫ (sum_i N_i)(sum_k N_k) dS = area
         R = np.sqrt(S / (4.0 * np.pi))
         A = A + (deflation * 2.0 * R / (3.0 * mu_b * S)) * np.outer(b, b)
-        Ck = C[keep]
         D = Ck.T @ cho_solve(cho_factor(A[np.ix_(keep, keep)]), Ck)
     else:
-        Ck = C[keep]
         D = Ck.T @ np.linalg.solve(A[np.ix_(keep, keep)], Ck)
     D = 0.5 * (D + D.T)
     return (D, A, C) if return_parts else D

@@ -5,35 +5,12 @@ import pytest
 from membrane_fem.dynamics import modes
 from membrane_fem.relaxation import FemModel, run
 from vesicle_common.scenes import loads
+from vesicle_common.testing import mode_scene
 
-MODE_SCENE = """
-name = "fem-mode-{diss}"
-[initial]
-shape = "mode"
-l = 2
-amplitude = {amp}
-[material]
-kappa = 1e-19
-membrane_viscosity = 5e-9
-l2_friction = 1e3
-radius = 1e-6
-[physics]
-dissipation = ["{diss}"]
-constrain_volume = false
-[discretization]
-elements = {n}
-[integrator]
-method = "radau"
-rtol = 1e-8
-atol = 1e-11
-until = {until}
-[output]
-every = {every}
-"""
 
 
 def _mode_run(diss, until, every, amp, n):
-    sc = loads(MODE_SCENE.format(diss=diss, until=until, every=every, amp=amp, n=n))
+    sc = loads(mode_scene(diss=diss, until=until, every=every, amp=amp, n=n))
     s = run(sc, out=False, quiet=True)
     gamma = modes((diss,), 0.0, lmax=2, elements=n)["rates"]["2"]
     return s, abs(s["relaxation_fit"]["tau_reduced"] * 2.0 * gamma - 1.0)
@@ -65,7 +42,7 @@ def test_small_membrane_mode_decays_at_the_linearised_rate():
 
 
 def test_model_interface_and_projection():
-    sc = loads(MODE_SCENE.format(diss="membrane", until=1e-3, every=1e-4, amp=0.01, n=12))
+    sc = loads(mode_scene(diss="membrane", until=1e-3, every=1e-4, amp=0.01, n=12))
     m = FemModel(sc)
     assert m.y0.shape == (m.curve.free.size,) and m.resolution["degree"] == 3
     o = m.observe(m.y0)
@@ -80,24 +57,7 @@ def test_model_interface_and_projection():
 
 
 def test_refuses_an_unknown_mesh_option():
-    text = MODE_SCENE.format(diss="l2", until=1e-3, every=1e-4, amp=0.01, n=12).replace(
+    text = mode_scene(diss="l2", until=1e-3, every=1e-4, amp=0.01, n=12).replace(
         "elements = 12", "elements = 12\nmesh = \"spring\"")
     with pytest.raises(ValueError):
         FemModel(loads(text))
-
-
-def _fem_stokes_available():
-    from membrane_fem.relaxation import _check_stokes
-
-    try:
-        _check_stokes()
-    except ValueError:
-        return False
-    return True
-
-
-@pytest.mark.skipif(_fem_stokes_available(), reason="membrane_fem runs the bulk fluid")
-def test_refuses_the_bulk_fluid_while_membrane_fem_has_none():
-    text = MODE_SCENE.format(diss="stokes", until=1e-3, every=1e-4, amp=0.01, n=12)
-    with pytest.raises(ValueError, match="stokes"):
-        FemModel(loads(text.replace("constrain_volume = false", "constrain_volume = true")))

@@ -15,35 +15,12 @@ from membrane_fem.relaxation import (
     spacing_slip,
 )
 from vesicle_common.scenes import loads
+from vesicle_common.testing import mode_scene
 
-MODE_SCENE = """
-name = "fem-ale-mode-{diss}"
-[initial]
-shape = "mode"
-l = 2
-amplitude = {amp}
-[material]
-kappa = 1e-19
-membrane_viscosity = 5e-9
-l2_friction = 1e3
-radius = 1e-6
-[physics]
-dissipation = ["{diss}"]
-constrain_volume = false
-[discretization]
-elements = {n}
-[integrator]
-method = "radau"
-rtol = 1e-8
-atol = 1e-11
-until = {until}
-[output]
-every = {every}
-"""
 
 
 def _model(n=12, diss="membrane", amp=0.05, pressure=None):
-    text = MODE_SCENE.format(diss=diss, until=3e-2, every=1e-3, amp=amp, n=n).replace(
+    text = mode_scene(diss=diss, until=3e-2, every=1e-3, amp=amp, n=n).replace(
         f"elements = {n}", f"elements = {n}\nmesh = \"normal\"")
     return FemModel(loads(text), pressure=pressure)
 
@@ -110,7 +87,7 @@ def test_ale_membrane_mode_energy_identity():
     constraint and the node-spacing slip, to t = 1e-2 s (0.2 tau). Measured: identity 6.9e-10
     per interval (body, 20 intervals), cumulative 5.2e-11 (12 elements to 3e-2 s: 7.2e-9,
     1.3e-10); without the keep constraint (the former ALE) 0.16-0.25 on oblate-membrane."""
-    text = MODE_SCENE.format(diss="membrane", until=1e-2, every=5e-4, amp=0.05, n=8).replace(
+    text = mode_scene(diss="membrane", until=1e-2, every=5e-4, amp=0.05, n=8).replace(
         "elements = 8", "elements = 8\nmesh = \"normal\"")
     s = run(loads(text), out=False, quiet=True)
     assert s["status"] == "finished" and s["mesh"] == "normal"
@@ -146,7 +123,7 @@ def test_normal_force_option_keeps_the_identity_and_needs_the_ale_mesh():
     of a normal force is not normal between the nodes), and the option refuses a material
     mesh."""
     m = _model(n=12, pressure="P2")
-    text = MODE_SCENE.format(diss="membrane", until=3e-2, every=1e-3, amp=0.05, n=12).replace(
+    text = mode_scene(diss="membrane", until=3e-2, every=1e-3, amp=0.05, n=12).replace(
         "elements = 12", "elements = 12\nmesh = \"normal\"")
     mn = FemModel(loads(text), pressure="P2", force="normal")
     x = mn.x(mn.y0)
