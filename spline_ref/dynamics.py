@@ -142,10 +142,18 @@ def _coarsening_matrix(elements: int, q: int, coarsen: int) -> np.ndarray:
     return _COARSENING[key]
 
 
+_PRESSURE_SPACES: dict = {}
+
+
 def pressure_basis(basis: SplineBasis, drop: int = 1,
                    coarsen: int = PRESSURE_COARSENING) -> PressureSpace:
-    """The :class:`PressureSpace` of the velocity basis ``basis``."""
-    return PressureSpace(basis, drop, coarsen)
+    """The :class:`PressureSpace` of the velocity basis ``basis`` (one instance per basis,
+    ``drop`` and ``coarsen``: its tables are built once, not at every velocity evaluation, which
+    cost 7 % of an ALE flow's time)."""
+    key = (basis, int(drop), int(coarsen))
+    if key not in _PRESSURE_SPACES:
+        _PRESSURE_SPACES[key] = PressureSpace(basis, drop, coarsen)
+    return _PRESSURE_SPACES[key]
 
 
 def _velocity_operator(basis: SplineBasis):

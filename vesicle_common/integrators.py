@@ -530,10 +530,15 @@ class Radau(Integrator):
     #: stopping on the contraction rate. Measured on pear-l2-free: simple + guess 411 steps,
     #: 20 s; rate + guess 2529 steps, 5260 rejected, 146 s (early give-ups)
     newton_stop = "simple"
+    #: a step whose Newton needed more than this many iterations marks the Jacobian stale: the
+    #: next step starts from a fresh one (None: keep it while Newton converges)
+    refresh_iterations = None
 
     def __init__(self, *args, **kwargs):
         self.J = None
         self.Z_prev = None
+        self.newton_iterations = 0
+        self._stale = False
         super().__init__(*args, **kwargs)
 
     @property
@@ -573,6 +578,7 @@ class Radau(Integrator):
             except STAGE_ERRORS:  # an iterate the model cannot evaluate: Newton failed
                 self.nstage_errors += 1
                 break
+            self.newton_iterations = k + 1
             res = h * (self.A @ Fz) - Z
             dZ = lu_solve(lu, res.ravel()).reshape(3, n)
             Z = Z + dZ
@@ -602,8 +608,9 @@ class Radau(Integrator):
 
     def _attempt(self, t, y, h):
         scale = self.atol + self.rtol * np.abs(y)
-        if self.J is None:
+        if self.J is None or self._stale:
             self._jacobian(t, y)
+            self._stale = False
         ok, Z = self._newton(t, y, h, scale)
         fresh = False
         if not ok and self.njev and not getattr(self, "_fresh", False):
@@ -627,6 +634,8 @@ class Radau(Integrator):
             return False, t, y, h * factor, ""
         self.f = self.eval(t + h, y_new)
         self.Z_prev = (Z, h)
+        if self.refresh_iterations is not None and self.newton_iterations > self.refresh_iterations:
+            self._stale = True
         return True, t + h, y_new, h * factor, ""
 
 

@@ -10,8 +10,7 @@ from vesicle_common import driver
 @pytest.mark.parametrize("dissipation", ["l2", "membrane"])
 def test_euler_limit_is_the_linear_prediction(dissipation):
     """At 6 and 8 elements (degree 4) the nonlinear flow is stable at 0.98 and unstable at 1.02
-    of 2 / gamma_max (measured up to 24 elements; at 32 and 48 membrane elements the measured
-    limit lies 3 % and 17 % above the linear one, see the study's docstring)."""
+    of 2 / gamma_max (measured so at 6..48 elements for both flows)."""
     r6 = stability.run_case({"kind": "euler", "dissipation": dissipation, "elements": 6,
                              "degree": 4})
     r8 = stability.run_case({"kind": "euler", "dissipation": dissipation, "elements": 8,
@@ -21,6 +20,16 @@ def test_euler_limit_is_the_linear_prediction(dissipation):
     # the limit falls steeply with resolution (fourth-order operator; the fit over 16..48
     # elements gives 4.0 for both flows)
     assert np.log(r6["h_linear"] / r8["h_linear"]) / np.log(8 / 6) > 3.5
+
+
+def test_euler_limit_is_not_hidden_by_the_saturated_flip():
+    """Membrane flow, 32 quartic elements: above the limit Euler settles in a finite period-2
+    oscillation, which an energy test from a 1e-4 perturbation took for stability (it reported
+    1.03 of the limit); the separation test of two trajectories brackets the linear limit."""
+    r = stability.run_case({"kind": "euler", "dissipation": "membrane", "elements": 32,
+                            "degree": 4})
+    assert abs(r["ratio"] - 1) <= stability.BRACKET + 1e-12
+    assert r["h_unstable"] / r["h_linear"] == pytest.approx(1 + stability.BRACKET)
 
 
 def test_identity_and_rise_measures():

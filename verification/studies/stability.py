@@ -7,11 +7,13 @@ Two kinds of case:
   at the unit sphere. Predicted from the linearisation: the flow near the sphere is
   Pdot = -Z (Z^T D Z)^-1 Z^T K (P - P_s), whose rates are the generalised eigenvalues gamma of
   (Z^T K Z, Z^T D Z) (as in :func:`spline_ref.dynamics.modes`), so Euler is stable for
-  h < 2 / gamma_max. Measured: the nonlinear flow (the same KKT solve as every relaxation, area
-  projected after each step) from the sphere plus a small random admissible perturbation, 400
-  steps at h = f * 2 / gamma_max; stable when the excess energy e - 1 has decreased. The run checks
-  f = 0.98 (must be stable) and f = 1.02 (must be unstable) and bisects only where that fails. The fitted power s of h_max ~ N^-s (N elements) over the finest three
-  resolutions is printed; a fourth-order operator gives s = 4.
+  h < 2 / gamma_max. Measured: two trajectories of the nonlinear flow (the same KKT solve as
+  every relaxation, area projected after each step), from the discrete sphere and from the
+  sphere plus a random admissible separation (1e-10), 300 steps at h = f * 2 / gamma_max; stable when their separation has shrunk
+  (:func:`_euler_stable` says why not the energy). The run checks f = 0.98 (must be stable) and
+  f = 1.02 (must be unstable) and bisects only where that fails. The fitted power s of
+  h_max ~ N^-s (N elements) over the finest three resolutions is printed; a fourth-order
+  operator gives s = 4.
 * ``cost``: the shipped scene ``pear-l2`` (pear v = 0.8, c0 = 3 quenched to c0 = 0 at fixed
   volume, L2 flow) at 24 elements of degree 5, integrated by each method until the relative
   energy error (e - e_ref) / e_ref falls below 1e-6, e_ref the reference solver's prolate
@@ -23,6 +25,7 @@ Two kinds of case:
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 
@@ -32,6 +35,9 @@ TITLE = "Integrator stability and cost"
 EULER_DISSIPATIONS = ("l2", "membrane")
 EULER_DEGREE = 4
 EULER_STEPS = 300
+#: initial separation of the two trajectories of :func:`_euler_stable` (max norm, R0 units):
+#: small enough that 300 steps at 1.02 of the limit (growth 1.04^300 ~ 1e5) stay linear
+SEPARATION = 1e-10
 #: the measured limit is bracketed to this relative width around the linear prediction
 BRACKET = 0.02
 #: the linear stability interval on the negative real axis: Euler 2, classical RK4 2.785
@@ -87,27 +93,33 @@ def linear_rates(dissipation: str, elements: int, degree: int):
     return eigh(0.5 * (Kz + Kz.T), 0.5 * (Dz + Dz.T), eigvals_only=True), basis, P, Z
 
 
-def _euler_stable(basis, P0, dissipation, h, steps=EULER_STEPS) -> bool:
+def _euler_stable(basis, P0, dissipation, h, steps=EULER_STEPS, dP=None) -> bool:
+    """Explicit Euler (area projected) at step h is stable: the separation of two trajectories,
+    from P0 (the discrete sphere) and from P0 + dP (dP tiny, admissible), has shrunk after
+    ``steps`` steps.
+
+    Both trajectories stay within about 1e-6 of the sphere, where the separation obeys the
+    linearisation, so this tests the linear step limit. A finite perturbation does not: above
+    the limit Euler's flip instability of the top mode saturates in a period-2 oscillation
+    (supercritical) of amplitude about 5e-5 (membrane, 32 quartic elements, h = 1.02 x 2/gamma_max)
+    and about 1e-3 (48 elements, 1.2 x), about which the flow is stable. From a 1e-4
+    perturbation of the sphere the energy therefore still fell, and trajectories about the
+    oscillation still converged: the earlier energy test reported 'stable' up to 1.03 and 1.17
+    of the limit at 32 and 48 elements, the separation from a perturbed sphere up to 1.55 at 48
+    (measured)."""
     from spline_ref import dynamics as Dy
-    from spline_ref import functionals as F
-    from spline_ref.geometry import Geometry
     from spline_ref.relaxation import Projection
 
     proj = Projection(basis, None)
-    energy = F.energy()
-    e0 = energy.value(Geometry(basis, P0)) / (8 * np.pi) - 1.0
-    P = P0.copy()
+    A, B = P0.copy(), P0 + dP
+    d0 = np.abs(B - A).max()
     for _ in range(steps):
-        P = proj(P + h * Dy.flow_velocity(basis, P, [dissipation])[0])[0]
-        if not np.all(np.isfinite(P)):
+        A = proj(A + h * Dy.flow_velocity(basis, A, [dissipation])[0])[0]
+        B = proj(B + h * Dy.flow_velocity(basis, B, [dissipation])[0])[0]
+        d = np.abs(B - A).max()
+        if not np.isfinite(d) or d > 1e6 * d0:
             return False
-        try:
-            e = energy.value(Geometry(basis, P)) / (8 * np.pi) - 1.0
-        except (FloatingPointError, ValueError):
-            return False
-        if not np.isfinite(e) or e > 10 * e0 + 1.0:
-            return False
-    return bool(e < e0)
+    return bool(d < d0)
 
 
 def euler_limit(dissipation: str, elements: int, degree: int) -> dict:
@@ -117,18 +129,19 @@ def euler_limit(dissipation: str, elements: int, degree: int) -> dict:
     h_lin = 2.0 / g_max
     rng = np.random.default_rng(elements)
     dP = Z @ rng.standard_normal(Z.shape[1])
-    P0 = Ps + 1e-4 * dP / np.abs(dP).max()
+    dP *= SEPARATION / np.abs(dP).max()
+    stable = partial(_euler_stable, basis, Ps, dissipation, dP=dP)
     # the linear prediction is checked from both sides; bisection only where it fails
     lo, hi = 1.0 - BRACKET, 1.0 + BRACKET
-    stable_lo = _euler_stable(basis, P0, dissipation, lo * h_lin)
-    unstable_hi = not _euler_stable(basis, P0, dissipation, hi * h_lin)
+    stable_lo = stable(lo * h_lin)
+    unstable_hi = not stable(hi * h_lin)
     if not stable_lo:
         lo, hi = 0.05, lo
     elif not unstable_hi:
         lo, hi = hi, 4.0
     while not (stable_lo and unstable_hi) and hi - lo > BRACKET:
         mid = 0.5 * (lo + hi)
-        if _euler_stable(basis, P0, dissipation, mid * h_lin):
+        if stable(mid * h_lin):
             lo = mid
         else:
             hi = mid
