@@ -530,14 +530,24 @@ class Radau(Integrator):
     #: stopping on the contraction rate. Measured on pear-l2-free: simple + guess 411 steps,
     #: 20 s; rate + guess 2529 steps, 5260 rejected, 146 s (early give-ups)
     newton_stop = "simple"
+    #: the "simple" stop: |dZ| <= newton_tol in the scaled RMS norm (1 = the local error
+    #: tolerance)
+    newton_tol = 1e-3
     #: a step whose Newton needed more than this many iterations marks the Jacobian stale: the
     #: next step starts from a fresh one (None: keep it while Newton converges)
     refresh_iterations = None
+    #: likewise when the last contraction rate |dZ_k| / |dZ_k-1| of a converged Newton exceeds
+    #: this (an aged Jacobian: a fresh one contracts by ~5e-3 per iteration on the stokes
+    #: stomatocyte, an old one by 0.1-0.5); None: off. Measured on stomatocyte-membrane-stokes
+    #: to t = 0.3 s: f evaluations 3541 (off, 3 Jacobians) -> 3236 (0.1, 9 Jacobians), the
+    #: same trajectory (e to 1e-13)
+    refresh_rate = 0.1
 
     def __init__(self, *args, **kwargs):
         self.J = None
         self.Z_prev = None
         self.newton_iterations = 0
+        self.newton_rate = None
         self._stale = False
         super().__init__(*args, **kwargs)
 
@@ -589,10 +599,12 @@ class Radau(Integrator):
                     return True, Z
                 continue
             norm = rms_norm(dZ, scale)
+            self.newton_rate = None if old is None or old == 0.0 else norm / old
             if norm == 0.0:
                 return True, Z
             if self.newton_stop == "simple":
-                if norm <= 1e-3:
+                old = norm
+                if norm <= self.newton_tol:
                     return True, Z
                 continue
             rate = None if old is None else norm / old
@@ -635,6 +647,9 @@ class Radau(Integrator):
         self.f = self.eval(t + h, y_new)
         self.Z_prev = (Z, h)
         if self.refresh_iterations is not None and self.newton_iterations > self.refresh_iterations:
+            self._stale = True
+        rate = getattr(self, "newton_rate", None)
+        if self.refresh_rate is not None and rate is not None and rate > self.refresh_rate:
             self._stale = True
         return True, t + h, y_new, h * factor, ""
 

@@ -290,3 +290,34 @@ def test_model_error_on_a_newton_iterate_fails_the_iteration_not_the_run(method)
     exact = (2500 * np.cos(2.0) + 50 * np.sin(2.0) - 2500 * np.exp(-100.0)) / 2501 \
         + np.exp(-100.0)
     assert abs(solver.y[0] - exact) < 1e-6
+
+
+
+def test_radau_refreshes_an_aged_jacobian():
+    """A stiff problem whose Jacobian changes along the solution (y' = -k(y) (y - cos t) with
+    k = 1e3 (1 + y^2 ... ) varying 5x): with the refresh rule off Radau keeps one Jacobian
+    while Newton converges; with refresh_rate a Newton that contracted slowly brings a fresh
+    Jacobian at the next step. Both meet the tolerance; the refreshed run takes more Jacobians
+    and fewer Newton iterations."""
+    from vesicle_common import integrators as I
+
+    def f(t, y):
+        k = 1e3 * (1.0 + 4.0 * np.sin(3.0 * t) ** 2)  # stiffness varying in time
+        return -k * (y - np.cos(t)) - 50.0 * y ** 3
+
+    def run(rate):
+        cls = type("R", (I.Radau,), {"refresh_rate": rate, "refresh_iterations": None})
+        s = cls(f, 0.0, np.array([1.0, 0.5]), 3.0, rtol=1e-7, atol=1e-10)
+        iters = 0
+        while s.status == "running":
+            s.step()
+            iters += s.newton_iterations
+        assert s.status == "finished"
+        return s, iters
+
+    ref = solve(f, (0.0, 3.0), np.array([1.0, 0.5]), method="radau", rtol=1e-11, atol=1e-13)
+    old, it_old = run(None)
+    new, it_new = run(0.1)
+    for s in (old, new):
+        assert np.abs(s.y - ref.y[:, -1]).max() < 1e-6
+    assert new.njev > old.njev and it_new < it_old
