@@ -87,9 +87,12 @@ outputs (status "interrupted") and re-raises (the CLI exits 130).
 
 Failures. Before integrating, the initial meridian is checked (:func:`curves.problem`: open,
 touching or crossing the axis, crossing itself, non-finite): ValueError (bad input, exit 2).
-During the run: a step-size collapse or a non-finite step (the integrator's failure), an exception
-in the model ("failed: model error"), and at every output time a non-finite state, energy or
-dissipation or a curve that crosses the axis or itself stop the run with status "failed: ...".
+During the run: a step-size collapse (steps below :data:`COLLAPSE_RATIO` of the largest and
+:data:`COLLAPSE_STEP` viscous times, with a singular geometry, :data:`COLLAPSE_SCALE`; a fast
+regular event whose curve stays smooth goes on) or a non-finite step (the integrator's
+failure), an exception in the model ("failed: model error"), and at every output time a
+non-finite state, energy or dissipation or a curve that crosses the axis or itself stop the run
+with status "failed: ...".
 The trajectory and the checkpoint then end at the last good state (the last output time that
 passed the checks, or the last accepted step for a failure inside a step); the summary's message
 says where and why (the CLI exits 1). max_steps / max_wall keep the current state.
@@ -144,6 +147,19 @@ STALL_RATIO = 1e-2
 COLLAPSE_STEPS = 100
 COLLAPSE_RATIO = 1e-4
 COLLAPSE_STEP = 1e-6
+#: the geometry tells a singularity from a fast regular event once the step sizes have
+#: collapsed (both conditions above): a singularity has a feature below COLLAPSE_SCALE R0 (the
+#: smallest radius away from the pole caps, :func:`_neck_radius`, or the smallest meridional
+#: radius of curvature, :func:`_collapse_geometry`), or one that shrank below COLLAPSE_TREND of
+#: its value at the first collapsed step. Measured at the stops: stomatocyte-l2-free necks
+#: 1.25e-2 R0 (24 spans) and 9.8e-3 R0 (48), stomatocyte-membrane-free (ALE) 2.3e-2 R0; the
+#: oblate-membrane dimple cap popping out (FEM, 24 elements, t = 2.565e-5 s) keeps its smallest
+#: radius at 0.26-0.29 R0 and its radius of curvature at 0.33 R0, and its steps recover. A run
+#: whose steps stay collapsed for COLLAPSE_GRACE steps with a regular geometry stops as a
+#: collapse all the same (the steps did not recover)
+COLLAPSE_SCALE = 0.1
+COLLAPSE_TREND = 0.5
+COLLAPSE_GRACE = 2000
 #: points of the meridians stored per output time (and checked for crossings)
 MERIDIAN_POINTS = 201
 #: checkpoint cadence: every this many accepted steps, or this many seconds of wall time,
@@ -203,6 +219,22 @@ def _neck_radius(r):
     r = np.asarray(r)
     k = max(1, r.size // 10)
     return float(r[k:-k].min()) if r.size > 2 * k else None
+
+
+def _collapse_geometry(r, z) -> tuple[float, float]:
+    """(smallest radius away from the pole caps (:func:`_neck_radius`; inf for a short record),
+    smallest meridional radius of curvature) of a sampled meridian (k,) in R0 units; the
+    curvature of each interior sample is that of the circle through it and its neighbours."""
+    r, z = np.asarray(r, float), np.asarray(z, float)
+    neck = _neck_radius(r)
+    p = np.stack([r, z], axis=1)
+    d1, d2, d3 = p[1:-1] - p[:-2], p[2:] - p[1:-1], p[2:] - p[:-2]
+    cross = np.abs(d1[:, 0] * d3[:, 1] - d1[:, 1] * d3[:, 0])
+    prod = np.linalg.norm(d1, axis=1) * np.linalg.norm(d2, axis=1) * np.linalg.norm(d3, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rc = prod / (2.0 * cross)  # circumradius of each sample triple
+    rc = rc[np.isfinite(rc)]
+    return (np.inf if neck is None else neck), (float(rc.min()) if rc.size else np.inf)
 
 
 def identity_errors(e, q, floor: float = None):
@@ -400,6 +432,9 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
     last_ck = (solver.nsteps, time.perf_counter())
     resumed_final = status  # a checkpoint of a finished run: nothing to integrate
     good = snap = snapshot()  # the last state that passed the checks; the loop-top state
+    # (step, geometry) of the first step of a step-size collapse; not in the checkpoint: a run
+    # resumed inside a collapse takes its reference geometry anew
+    collapsed = None
     try:
         while status is None:
             snap = snapshot()
@@ -441,18 +476,33 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
             if len(hs) > COLLAPSE_STEPS and \
                     np.median(hs[-COLLAPSE_STEPS:]) < min(COLLAPSE_RATIO * max(hs),
                                                           COLLAPSE_STEP):
-                r_now, _ = model.meridian(solver.y[:-1], MERIDIAN_POINTS)
-                neck = _neck_radius(r_now)
-                status = "failed: step-size collapse"
-                message = (f"the median of the last {COLLAPSE_STEPS} steps "
-                           f"({np.median(hs[-COLLAPSE_STEPS:]) * tau:.2e} s) fell below "
-                           f"{COLLAPSE_RATIO:g} of the largest step ({max(hs) * tau:.2e} s) "
-                           f"and below {COLLAPSE_STEP:g} viscous times at "
-                           f"t = {solver.t * tau:.6e} s: a finite-time singularity of the flow"
-                           + (f" (smallest radius away from the poles {neck:.3e} R0)"
-                              if neck is not None else ""))
-                good = snapshot()
-                break
+                geo = _collapse_geometry(*model.meridian(solver.y[:-1], MERIDIAN_POINTS))
+                if collapsed is None:  # the first collapsed step: the reference geometry
+                    collapsed = (solver.nsteps, geo)
+                first = collapsed[1]
+                singular = min(geo) < COLLAPSE_SCALE or any(
+                    g < COLLAPSE_TREND * g0 for g, g0 in zip(geo, first) if np.isfinite(g0))
+                stuck = solver.nsteps - collapsed[0] >= COLLAPSE_GRACE
+                if singular or stuck:
+                    neck = geo[0] if np.isfinite(geo[0]) else None
+                    status = "failed: step-size collapse"
+                    message = (f"the median of the last {COLLAPSE_STEPS} steps "
+                               f"({np.median(hs[-COLLAPSE_STEPS:]) * tau:.2e} s) fell below "
+                               f"{COLLAPSE_RATIO:g} of the largest step ({max(hs) * tau:.2e} s) "
+                               f"and below {COLLAPSE_STEP:g} viscous times at "
+                               f"t = {solver.t * tau:.6e} s: "
+                               + ("a finite-time singularity of the flow" if singular else
+                                  f"the steps did not recover in {COLLAPSE_GRACE} steps with "
+                                  f"a regular geometry")
+                               + (f" (smallest radius away from the poles {neck:.3e} R0, "
+                                  if neck is not None else " (")
+                               + f"smallest radius of curvature {geo[1]:.3e} R0; "
+                               f"{first[0]:.3e} and {first[1]:.3e} R0 at the first collapsed "
+                               f"step, {solver.nsteps - collapsed[0]} steps before)")
+                    good = snapshot()
+                    break
+            else:
+                collapsed = None  # the steps recovered (or never collapsed)
             progress.update(f"t = {solver.t * tau:.4e} s  e = {tr['E'][-1]:.10f}  "
                             f"h = {(solver.t - t_before) * tau:.2e} s  steps {solver.nsteps} "
                             f"(rejected {solver.nrejected})")

@@ -23,12 +23,20 @@ every = 0.003
 """  # tau = mu_hat R0^4 / kappa = 1e-2 s: outputs every 0.3 tau up to 2 tau
 
 
+#: width (in tau) of the toy's fast regular event (mode "flash")
+FLASH_WIDTH = 1e-6
+
+
 class Toy:
     """y = (A, B): meridian r = A sin(theta), z = -B cos(theta). ``mode``: "decay" (A, B relax
     to 1 exponentially, A' = 1 - A, B' = 1 - B), "shrink" (A' = -1: r < 0 after t = A0), "nan"
     / "raise" (as shrink, but the velocity is NaN / raises once A < 0.5), "fold" (as shrink, but
     the meridian is a sphere whose north pole sinks by 4 (1 - A), crossing the south cap once
-    A < 0.6), "blowup" (B' = B^2: a finite-time singularity at t = 1/B0). ``interrupt_at``: raise KeyboardInterrupt at that velocity call."""
+    A < 0.6), "blowup" (B' = B^2: a finite-time singularity at t = 1/B0; the meridian is a
+    sphere of radius A with an equatorial neck of radius 0.7 A / B, pinching), "flash" (y = (A,
+    B, c), c' = 1: B jumps by 0.3 around c = 0.5 at the Lorentzian rate
+    0.3 (w / pi) / ((c - 0.5)^2 + w^2), w = 1e-6 tau: a fast regular event, the ellipse stays
+    smooth). ``interrupt_at``: raise KeyboardInterrupt at that velocity call."""
 
     solver = "toy"
     resolution = {"elements": 0}
@@ -42,11 +50,14 @@ class Toy:
         self.calls += 1
         if self.interrupt_at is not None and self.calls == self.interrupt_at:
             raise KeyboardInterrupt
-        A, B = y
+        A, B = y[:2]
         if self.mode == "decay":
             v = np.array([1 - A, 1 - B])
         elif self.mode == "blowup":  # B' = B^2 from B = 0.7: infinite at t = 1/0.7 tau
             v = np.array([0.0, B * B])
+        elif self.mode == "flash":
+            w = FLASH_WIDTH
+            v = np.array([0.0, 0.3 * (w / np.pi) / ((y[2] - 0.5) ** 2 + w * w), 1.0])
         else:
             v = np.array([-1.0, 0.0])
             if A < 0.5 and self.mode == "nan":
@@ -75,6 +86,9 @@ class Toy:
         if self.mode == "fold":  # the north pole sinks by 4 (1 - A): through the bottom at A < 0.6
             dent = 4 * (1 - y[0]) * np.exp(-(((np.pi - th) / (0.25 * np.pi)) ** 2))
             return np.sin(th), -np.cos(th) - dent
+        if self.mode == "blowup":  # an equatorial neck of radius 0.7 A / B
+            pinch = 1.0 - (1.0 - 0.7 / y[1]) * np.exp(-(((th - 0.5 * np.pi) / 0.35) ** 2))
+            return y[0] * np.sin(th) * pinch, -y[0] * np.cos(th)
         return y[0] * np.sin(th), -y[1] * np.cos(th)
 
     def arrays(self):
@@ -217,3 +231,35 @@ def test_finite_time_singularity_stops_as_step_size_collapse(tmp_path):
     assert 0.0135 < t_stop <= 1 / 0.7 * 1e-2
     d = np.load(tmp_path / "trajectory.npz")
     assert d["times_s"][-1] <= 0.012 + 1e-15  # outputs up to the last good one
+
+
+def test_a_fast_regular_event_is_not_a_collapse(tmp_path, monkeypatch):
+    """The toy's "flash": B jumps by 0.3 within ~1e-6 tau while the ellipse stays smooth; the
+    steps fall below both collapse thresholds (COLLAPSE_RATIO of the largest step and
+    COLLAPSE_STEP viscous times, over a window of COLLAPSE_STEPS steps) and recover. The
+    geometry (no feature below COLLAPSE_SCALE R0, none shrinking) lets the run go on to the
+    end; the old step-only rule stopped it. The toy takes only ~150 steps in all (70 of them
+    below 1e-6 tau, in the event), so the window is shortened to 20 steps."""
+    monkeypatch.setattr(driver, "COLLAPSE_STEPS", 20)
+    s = driver.run(Toy("flash", y0=(1.0, 0.85, 0.0)), scene(), tmp_path, quiet=True)
+    assert s["status"] == "finished", s["message"]
+    d = np.load(tmp_path / "trajectory.npz")
+    h = d["step_sizes_s"] / 1e-2  # reduced (tau = 1e-2 s)
+    med = np.array([np.median(h[k - driver.COLLAPSE_STEPS:k])
+                    for k in range(driver.COLLAPSE_STEPS, h.size + 1)])
+    collapsed = med < np.minimum(driver.COLLAPSE_RATIO * np.maximum.accumulate(h)[
+        driver.COLLAPSE_STEPS - 1:], driver.COLLAPSE_STEP)
+    assert collapsed.any()  # the step rule alone would have stopped the run
+    assert d["state"][-1][1] == pytest.approx(1.15, abs=1e-6)  # the event went through
+
+
+def test_collapse_geometry_of_sampled_meridians():
+    """_collapse_geometry: the smallest radius away from the pole caps and the smallest
+    circumradius of consecutive samples (a sphere of radius 2: both ~2; an ellipse with
+    semi-axes 1 (r) and 3 (z): radius of curvature 1/3 at the poles)."""
+    th = np.linspace(0.0, np.pi, 2001)
+    neck, rc = driver._collapse_geometry(2 * np.sin(th), -2 * np.cos(th))
+    assert neck == pytest.approx(2 * np.sin(np.pi * 200 / 2000), rel=1e-12)
+    assert rc == pytest.approx(2.0, rel=1e-6)
+    neck, rc = driver._collapse_geometry(np.sin(th), -3 * np.cos(th))
+    assert rc == pytest.approx(1.0 / 3.0, rel=1e-3)
