@@ -24,35 +24,48 @@ integrated state (the former ALE without it missed the identity by 0.16-0.25). T
 the node distribution toward arc lengths proportional to the node spacing
 (:func:`spacing_slip`, time :data:`MESH_RELAXATION_TIME`), the statics' parametrisation.
 
+``mesh = "adaptive"``: the DOFs follow the material (``mesh_velocity(material=True)``) and
+slide toward the INITIAL mesh's arc-length fractions (:func:`arc_length_fractions`) in about one
+viscous time (:data:`ADAPTIVE_RELAXATION_TIME`), with the same keep constraint, so dE/dt = -2 W
+holds for the integrated state (the spline's mesh = "adaptive", re-derived for the Hermite
+DOFs).
+
 Tension space and locking (local inextensibility). With the P2 tension on the velocity's own
 elements (2N + 1 constraints against about 2N tangential DOFs) the node distribution is locked:
 the discrete energy's O(h^4) tangential force is balanced by a non-uniform tension, and the
-membrane flows stall (24 elements, pear-membrane: 2.6e-5 above the 48-span spline's final e with
-the material mesh, 2.5e-5 with the ALE mesh; both "stalled"). ``pressure = "P2/2"``
+flow stops above the discrete minimiser. ``pressure = "P2/2"``
 (:class:`membrane_fem.constraints.CoarsePressureSpace`: P2 on pairs of elements) or "P1"
-unlock it but leave about N weakly divergence-free tangential motions that relax slowly: with
-the ALE mesh pear-membrane then finishes 1.5e-7 above the spline (tau_E 3.3% longer, shapes
-within 2.0e-5 R0) and pear-membrane-free keeps a tail of amplitude ~1e-6 in e decaying with
-tau_E ~ 0.018 s (the spline's: 2.9e-3 s), so its fitted tau_E is 48% longer. Neither choice
-meets the issue's 1e-4 (tau) and 1e-8 (e) at 24 elements; 48 elements take over 10 minutes per
-membrane run on the loaded machine (finite-difference Jacobians of ~190 DOFs). Not resolved.
+unlock it but leave about N weakly divergence-free tangential motions. Measured (2026-12-14;
+reference: the spline's pear-membrane at 48 spans, material and adaptive meshes agree to 7e-8
+in tau_E = 1.22310e-2 s and 5e-11 in e = 1.38744049):
 
-oblate-membrane (v = 0.7 discocyte, volume released, membrane viscosity alone) is singular at
-the start in the continuum: the meridian is horizontal (z' = 0) on a circle r = 0.775 away from
-the poles, and the axial sliding of the dimple cap inside it relative to the rim (rdot = 0,
-zdot constant on each side, jumping on that circle) changes neither d_ss = (r' rdot' + z'
-zdot')/a^2 nor d_phiphi = rdot/r: membrane viscosity does not resist it, and the initial W grows
-with resolution in both solvers (spline 4.2e4, 2.1e5, 1.0e6 at 12, 24, 48 spans; FEM 3.0e5,
-6.3e6 at 24, 48 elements). The cap pops out within ~3e-5 s (the horizontal circle runs to the
-pole: r = 0.32 R0 at 2.45e-5 s). There the FEM takes steps down to 4.9e-12 s (368 steps between
-2.4e-5 and 3e-5 s; 24 elements, material mesh, P2) and the driver's step-size rule
-(vesicle_common.driver.COLLAPSE_*) stops every FEM run as "failed: step-size collapse" at
-t = 2.564e-5..2.566e-5 s (24 elements: material or ALE mesh, P2 or P2/2, full or normal force;
-48 elements reach max_wall first). It is a fast regular event, not a singularity: with that rule
-switched off (a probe outside the package) the 24-element material run goes through and
-finishes with tau_E = 2.67991e-3 s (spline 24 and 48 spans: 2.67993e-3, difference 5e-6),
-shapes within 9.5e-6 R0 of the spline's at every output, e = 1 + 4.9e-6 (locked, above).
-The spline on 24 and 48 spans takes larger steps there and goes through.
+* sphere + 0.2 P_2, membrane, volume free (tau_E -> 1/18 tau as the amplitude vanishes): the
+  spline at 12 and 24 spans gives tau_E = 5.61978e-2 tau both; the FEM at 24 elements with P2
+  (material or adaptive mesh) tau_E within 5e-6 and 9e-5 of it but e locked 1.1e-7 and 1.3e-7
+  above the sphere (1.8e-6 at 12: O(h^4)); material P2/2 tau_E 4.7e-4 (12: 1.9e-2) off, e
+  3e-9 above; ALE ("normal") P2/2 at 12: tau_E 1.6e-5 off, e 3e-9 above.
+* pear-membrane, 24 elements: P2 stalls with every mesh (material 2.4e-5, adaptive 1.6e-5
+  above the reference e); P2/2 finishes with tau_E 2.0 % (ALE, no slip), 3.3 % (ALE with the
+  spacing slip), 19 % (adaptive) and 80 % (material) above the reference. The e(t) of the ALE
+  P2/2 runs sits 7e-7 (t = 0.1 s) to 3e-7 (t = 0.18 s) above the spline's: an energy offset
+  that drifts within the fit window (whose low end is e - e_inf ~ 2e-7), which is what
+  lengthens the fitted tau_E; the local decay time at the outputs agrees with the spline's to
+  1e-3 up to t = 0.12 s. The offset is the discrete energy's dependence on the node
+  distribution, which the keep-constrained (energy-neutral) slip never relaxes (the L2 flow's
+  tangential friction does: pear-l2 at 24/24 differs from the spline by 4.3e-8 in e).
+
+Neither choice meets the issue's 1e-4 (tau) and 1e-8 (e) at 24 elements. Not resolved.
+
+oblate-membrane (v = 0.7 discocyte, volume released, membrane viscosity alone) starts singular
+in the continuum: the meridian is horizontal (z' = 0) on a circle r = 0.775 away from the
+poles, and the axial sliding of the dimple cap inside it relative to the rim is not resisted by
+membrane viscosity (the initial W grows with resolution in both solvers: spline 4.2e4, 2.1e5,
+1.0e6 at 12, 24, 48 spans; FEM 3.0e5, 6.3e6 at 24, 48 elements). The cap pops out within ~3e-5
+s, where the FEM takes steps down to 4.9e-12 s; the driver's collapse rule now asks the
+geometry (vesicle_common.driver.COLLAPSE_SCALE: the smallest radius away from the poles stays
+0.26-0.29 R0, the radius of curvature 0.33 R0) and lets the run go on. Measured (24 elements):
+material P2 finishes with tau_E = 2.67991e-3 s (spline 24 and 48 spans: 2.67993e-3), e 4.9e-6
+above the spline (locked); ALE P2/2 with tau_E = 2.74597e-3 s (2.5 % off), e 4.5e-8 above.
 
 Initial shapes (area normalised to 4 pi, centred so that z(0) + z(1) = 0): ``sphere``;
 ``ellipsoid`` r = sin t, z = -aspect cos t; ``mode`` r(theta) = 1 + amplitude P_l(cos theta) in
@@ -195,6 +208,9 @@ MESH_TANGENTIAL_WEIGHT = 1e-2
 #: relaxation time of the node distribution under the ALE slip (:func:`spacing_slip`), in the
 #: flow's reduced time unit; None: no slip (the mesh moves with the normal velocity only)
 MESH_RELAXATION_TIME = 1e-2
+#: mesh = "adaptive": relaxation time of the node distribution toward the initial mesh's
+#: arc-length fractions (reduced time; one viscous time, as the spline's MESH_RELAXATION)
+ADAPTIVE_RELAXATION_TIME = 1.0
 
 
 def keep_gradients(op, x, q=None) -> np.ndarray:
@@ -208,31 +224,43 @@ def keep_gradients(op, x, q=None) -> np.ndarray:
                      op.tab.vector(fn.volume_density(v).g)]).T
 
 
-def spacing_slip(op, x, q=None, time: float | None = None) -> np.ndarray:
+def arc_length_fractions(op, x, q=None) -> np.ndarray:
+    """(nodes,) arc length from the south pole to each node over the meridian's length."""
+    q = op.curve.jet(x) if q is None else q
+    a = np.sqrt(q[1] ** 2 + q[4] ** 2)
+    S = np.concatenate([[0.0], np.cumsum(np.sum(a * op.tab.dx, axis=1))])
+    return S / S[-1]
+
+
+def spacing_slip(op, x, q=None, time: float | None = None, target=None) -> np.ndarray:
     """Tangential mesh velocity T (nelems, nqp) that relaxes the node distribution toward arc
     lengths proportional to the node spacing in u (s(u_k) = u_k at every node k, the
     statics' node-spacing parametrisation, :mod:`membrane_fem.statics`): at node k the arc
     length from the south pole S_k should be L u_k (L the meridian's length); T is the nodal
     mismatch (L u_k - S_k) / ``time`` interpolated linearly on each element (zero at the poles).
-    ``time`` in the flow's reduced time unit (default :data:`MESH_RELAXATION_TIME`)."""
+    ``time`` in the flow's reduced time unit (default :data:`MESH_RELAXATION_TIME`);
+    ``target`` (nodes,) other fractions to relax toward instead of u_k (mesh = "adaptive": the
+    initial mesh's, :func:`arc_length_fractions`)."""
     time = MESH_RELAXATION_TIME if time is None else time
     q = op.curve.jet(x) if q is None else q
     a = np.sqrt(q[1] ** 2 + q[4] ** 2)
     le = np.sum(a * op.tab.dx, axis=1)  # (nelems,) element arc lengths
     S = np.concatenate([[0.0], np.cumsum(le)])
-    mismatch = S[-1] * op.curve.nodes - S
+    mismatch = S[-1] * (op.curve.nodes if target is None else np.asarray(target)) - S
     mismatch[[0, -1]] = 0.0
     xi = op.curve.basis.X[0]
     return (mismatch[:-1, None] * (1.0 - xi)[None, :] + mismatch[1:, None] * xi[None, :]) / time
 
 
 def mesh_velocity(op, x, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None, slip=None,
-                  rates=None):
+                  rates=None, material: bool = False):
     """ALE DOF velocity U (ndof,) for the physical velocity V (ndof,).
 
     U minimises (1/2) int ((U - V) . n)^2 dS + (weight/2) int (U . t - T)^2 dS over the free
     DOFs (pole regularity built in), T = ``slip`` (nelems, nqp) a target tangential velocity
-    (default 0; :func:`spacing_slip`), subject to G^T U = G^T V, G = ``keep`` (ndof, k)
+    (default 0; :func:`spacing_slip`); with ``material`` (mesh = "adaptive") the tangential
+    target is V . t + T instead: the nodes follow the material and slide by T only. Subject to
+    G^T U = G^T V, G = ``keep`` (ndof, k)
     (default: none; ``rates`` (k,) replaces G^T V as the right-hand side). With G = [dE/dx,
     dS/dx, dV/dx] (:func:`keep_gradients`) the mesh motion
     changes E, S and V at the rates of the physical motion, so dE/dt = dE/dx . U = dE/dx . V =
@@ -246,10 +274,13 @@ def mesh_velocity(op, x, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None, s
     q = op.curve.jet(x)
     fr = op.curve.free
     Dn = op.tab.matrix(l2_coefficients(q, 1.0, 0.0))[np.ix_(fr, fr)]
-    A = Dn + weight * op.tab.matrix(l2_coefficients(q, 0.0, 1.0))[np.ix_(fr, fr)]
+    Dt = op.tab.matrix(l2_coefficients(q, 0.0, 1.0))[np.ix_(fr, fr)]
+    A = Dn + weight * Dt
     G = np.zeros((fr.size, 0)) if keep is None else np.asarray(keep)[fr].reshape(fr.size, -1)
     n, m = G.shape
     b = Dn @ V[fr]
+    if material:
+        b = b + weight * (Dt @ V[fr])
     if slip is not None:
         r, dr, dz = q[0], q[1], q[4]
         w = 2.0 * np.pi * r * slip  # T dS / (a du) times a: T (t . ) dS = T (r', z') 2 pi r du
@@ -321,9 +352,10 @@ class FemModel:
 
     def __init__(self, sc: Scene, elements: int | None = None, pressure: str | None = None,
                  mesh_time="default", force: str = "full"):
-        if sc.discretization.mesh not in ("material", "normal"):
+        if sc.discretization.mesh not in ("material", "normal", "adaptive"):
             raise ValueError(f"[discretization] mesh = {sc.discretization.mesh!r} is not "
-                             f"supported by the fem solver (\"material\" or \"normal\")")
+                             f"supported by the fem solver (\"material\", \"normal\" or "
+                             f"\"adaptive\")")
         self.scene = sc
         self.c0 = sc.physics.c0
         self.volume = sc.physics.constrain_volume
@@ -345,10 +377,15 @@ class FemModel:
         self.resolution = {"elements": self.curve.elements, "degree": 3, "force": force,
                            "pressure_space": self.op.pressure.kind if self.op.pressure else None,
                            "mesh": sc.discretization.mesh}
-        self.ale = sc.discretization.mesh == "normal"
+        self.ale = sc.discretization.mesh in ("normal", "adaptive")
+        self.adaptive = sc.discretization.mesh == "adaptive"
         self.mesh_weight = MESH_TANGENTIAL_WEIGHT
-        self.mesh_time = MESH_RELAXATION_TIME if mesh_time == "default" else mesh_time
+        self.mesh_time = ((ADAPTIVE_RELAXATION_TIME if self.adaptive else MESH_RELAXATION_TIME)
+                          if mesh_time == "default" else mesh_time)
         self.y0 = None if x0 is None else x0[self.curve.free]
+        #: mesh = "adaptive": the initial mesh's arc-length fractions, the slip's target
+        self.mesh_target = (arc_length_fractions(self.op, x0) if self.adaptive and x0 is not None
+                            else None)
         if x0 is not None:
             self.V_init = fn.volume(self.curve, x0)
             self.projection = Projection(self.curve, self.V_init if self.volume else None)
@@ -360,15 +397,15 @@ class FemModel:
         x = self.x(y)
         xdot, _, W = self.op.velocity(x)
         if self.ale:
-            slip = None if self.mesh_time is None else spacing_slip(self.op, x,
-                                                                     time=self.mesh_time)
+            slip = None if self.mesh_time is None else spacing_slip(
+                self.op, x, time=self.mesh_time, target=self.mesh_target)
             G = keep_gradients(self.op, x)
             rates = None
             if self.normal_force:  # dE/dt = -2 W of the flow driven by the normal force
                 rates = G[self.curve.free].T @ xdot[self.curve.free]
                 rates[0] = -2.0 * W
             xdot = mesh_velocity(self.op, x, xdot, self.mesh_weight, keep=G, slip=slip,
-                                 rates=rates)
+                                 rates=rates, material=self.adaptive)
         return xdot[self.curve.free], W
 
     def project(self, y):

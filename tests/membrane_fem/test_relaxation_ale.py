@@ -134,3 +134,56 @@ def test_normal_force_option_keeps_the_identity_and_needs_the_ale_mesh():
     assert G[mn.curve.free, 0] @ ydot == pytest.approx(-2.0 * W, rel=1e-9)
     with pytest.raises(ValueError, match="ALE"):
         FemModel(loads(text.replace('mesh = "normal"', 'mesh = "material"')), force="normal")
+
+
+def _adaptive_model(n=12, amp=0.05, pressure=None):
+    text = mode_scene(diss="membrane", until=3e-2, every=1e-3, amp=amp, n=n).replace(
+        f"elements = {n}", f"elements = {n}\nmesh = \"adaptive\"")
+    return FemModel(loads(text), pressure=pressure)
+
+
+def test_adaptive_mesh_keeps_the_physical_rates_against_finite_differences():
+    """mesh = "adaptive": U = mesh_velocity(material=True) with the slip toward the initial
+    arc-length fractions. The rates of E, S and V along U, by central finite differences of the
+    functionals themselves, are those along the physical velocity V (so dE/dt = -2 W for the
+    integrated state); without the slip U is V itself (the nodes follow the material).
+    Measured (12 elements, slip up to 0.11, |U - V| 10 % of |V|): the rates along U and V agree
+    to round-off at eps = 1e-5 (dE/dt = -1.21387125, = -2 W to 6e-10)."""
+    from membrane_fem import functionals as fn
+
+    m = _adaptive_model()
+    curve = m.curve
+    x = m.x(m.y0)
+    V, _, W = m.op.velocity(x)
+    G = keep_gradients(m.op, x)
+    target = np.linspace(0.0, 1.0, curve.nodes.size) ** 1.1  # not the current fractions
+    slip = spacing_slip(m.op, x, time=1.0, target=target)
+    assert np.abs(slip).max() > 1e-2
+    U = mesh_velocity(m.op, x, V, keep=G, slip=slip, material=True)
+    assert np.abs(U - V).max() > 1e-3 * np.abs(V).max()  # the slip moves the nodes
+
+    def rate(F, D, eps=1e-5):
+        return (F(x + eps * D) - F(x - eps * D)) / (2 * eps)
+
+    E = lambda y: fn.energy(curve, y, 0.0)
+    S = lambda y: fn.area(curve, y)
+    Vol = lambda y: fn.volume(curve, y)
+    for F in (E, S, Vol):
+        scale = max(abs(rate(F, V)), 1e-3 * np.abs(G).max())
+        assert abs(rate(F, U) - rate(F, V)) < 1e-7 * scale
+    assert rate(E, U) == pytest.approx(-2.0 * W, rel=1e-7)
+    U0 = mesh_velocity(m.op, x, V, keep=G, slip=None, material=True)
+    assert np.allclose(U0, V, rtol=0.0, atol=1e-10 * np.abs(V).max())
+
+
+def test_adaptive_membrane_mode_energy_identity():
+    """Sphere + 0.05 P_2 under membrane viscosity, 8 elements, mesh = "adaptive", P2 tension, to
+    t = 1e-2 s: the energy identity per interval (body) and cumulatively, the area. Measured:
+    6.9e-10 per interval, 7.4e-11 cumulative, area 3e-16."""
+    text = mode_scene(diss="membrane", until=1e-2, every=5e-4, amp=0.05, n=8).replace(
+        "elements = 8", "elements = 8\nmesh = \"adaptive\"")
+    s = run(loads(text), out=False, quiet=True)
+    assert s["status"] == "finished" and s["mesh"] == "adaptive"
+    assert s["energy_identity_error_body"] < 1e-6
+    assert s["energy_identity_error_cumulative"] < 1e-7
+    assert s["area_error"] < 1e-14
