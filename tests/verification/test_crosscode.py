@@ -41,8 +41,29 @@ def test_cases_and_summary(tmp_path):
          "difference": None, "spline": {"rates": {"2": 1.0}, "elements": 48, "degree": 5,
                                         "error_vs_reference": 1e-8}}
     out = cc.summarise([r], tmp_path)
-    assert (tmp_path / "crosscode_distance.png").exists() and out["tables"]
-    assert out["tables"][0]["rows"][0][-1] == "not built" and not out["claims"]
+    # no scene pair, no distances: no figure (an empty axis is not a figure)
+    assert not (tmp_path / "crosscode_distance.png").exists() and not out["figures"]
+    assert out["tables"] and out["tables"][0]["rows"][0][-1] == "not built"
+    assert not out["claims"]
+
+
+def test_the_distance_figure_has_the_pairs_data(tmp_path):
+    """A scene pair with distances at matched times: the figure and its JSON hold them."""
+    import json
+
+    summ = {"status": "finished", "relaxation_time": 1e-2, "final_energy": 1.2,
+            "energy_identity_error_body": 1e-9, "elements": 24, "degree": 5, "mesh": "material"}
+    r = {"kind": "scene", "scene": "pear-membrane", "spline": cc._summary_keys(summ),
+         "fem": cc._summary_keys({**summ, "degree": 3, "mesh": "normal",
+                                  "pressure_space": "P2/2"}),
+         "seconds": {"spline": 1.0, "fem": 2.0}, "times_s": [0.0, 0.01, 0.02],
+         "distance": [1e-6, 3e-6, 2e-6], "max_distance": 3e-6, "max_distance_aligned": 3e-6,
+         "tau_difference": 0.0, "energy_difference": 0.0}
+    out = cc.summarise([r], tmp_path)
+    assert [f["file"] for f in out["figures"]] == ["crosscode_distance.png"]
+    data = json.loads((tmp_path / "crosscode_distance.json").read_text())
+    (key, d), = data.items()
+    assert key.startswith("pear-membrane@24/24") and d["distance"] == [1e-6, 3e-6, 2e-6]
 
 
 def test_a_skipped_pair_is_a_failed_claim_not_a_crash(tmp_path):

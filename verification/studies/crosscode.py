@@ -371,32 +371,36 @@ def summarise(results: list[dict], out: Path) -> dict:
                                "spline identity", "fem identity", "spline s", "fem s"],
                    "rows": rows})
     data = {_label(r): {"times_s": r.get("times_s", []), "distance": r.get("distance", [])}
-            for r in scenes}
-    (out / "crosscode_distance.json").write_text(json.dumps(data, indent=1))
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for key, d in data.items():
-        t, dd = np.array(d["times_s"]), np.array(d["distance"])
-        if t.size:
+            for r in scenes if any(d > 0 for d in r.get("distance") or [])}
+    if data:  # no scene pair with distances (the quick level: rates only): no figure
+        (out / "crosscode_distance.json").write_text(json.dumps(data, indent=1))
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        for key, d in data.items():
+            t, dd = np.array(d["times_s"]), np.array(d["distance"])
             ok = dd > 0
             ax.semilogy(t[ok], dd[ok], ".-", ms=3, label=f"{key} (max {dd.max():.1e})")
-    ax.axhline(TARGETS["distance"], color="r", ls="--", label="target 1e-4 R0")
-    ax.set(xlabel="t [s]", ylabel="shape distance spline-FEM [R0]",
-           title="Largest distance between the two meridians at matched output times")
-    ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(out / "crosscode_distance.png", dpi=100)
-    plt.close(fig)
-    figures.append({"file": "crosscode_distance.png", "data": "crosscode_distance.json",
-                    "caption": "Symmetric Hausdorff distance between the spline and FEM meridians "
-                               "at matched output times (R0 units)"})
+        ax.axhline(TARGETS["distance"], color="r", ls="--", label="target 1e-4 R0")
+        ax.set(xlabel="t [s]", ylabel="shape distance spline-FEM [R0]",
+               title="Largest distance between the two meridians at matched output times")
+        ax.legend(fontsize=6)
+        fig.tight_layout()
+        fig.savefig(out / "crosscode_distance.png", dpi=100)
+        plt.close(fig)
+        figures.append({"file": "crosscode_distance.png", "data": "crosscode_distance.json",
+                        "caption": "Symmetric Hausdorff distance between the spline and FEM "
+                                   "meridians at matched output times (R0 units)"})
     md = ("FEM: cubic Hermite elements (the scene's degree is the spline's and is ignored). "
           "Under local inextensibility the FEM runs on the ALE mesh (energy-neutral slip: the "
           "identity holds to < 1e-8 per interval) with the P2/2 tension: the P2 tension on the "
           "velocity's own elements locks the node distribution and the membrane flows stall; "
           "P2/2 (and P1) finish but keep slowly relaxing spurious tangential modes that bias "
-          "the fitted tau_E and the final e (membrane_fem.relaxation). oblate-membrane starts "
-          "singular (the dimple cap slides along the axis at no membrane dissipation): the FEM "
-          "fails there by step-size collapse at t ~ 2.6e-5 s, the spline goes through. The "
+          "the fitted tau_E and the final e (membrane_fem.relaxation: measured, the FEM's e(t) "
+          "carries a drifting offset of 7e-7..3e-7 inside the fit window at 24 elements, while "
+          "the spline's pear-membrane agrees with itself to 7e-8 in tau_E at 48 spans, material "
+          "or adaptive mesh). oblate-membrane starts singular (the dimple cap slides along the "
+          "axis at no membrane dissipation) and the cap pops out within 3e-5 s; the driver's "
+          "collapse rule now asks the geometry (no neck or radius of curvature below 0.1 R0) and "
+          "both solvers go through. The "
           "pairs that meet the targets need 48 FEM elements (pear-l2 at 48/48: all three "
           "targets met) and are compared at --full. Differences at 24/24 are each solver's "
           "discretisation error and the energy_tol stopping rule (e is still ~1e-8 above its "
