@@ -54,7 +54,15 @@ in tau_E = 1.22310e-2 s and 5e-11 in e = 1.38744049):
   distribution, which the keep-constrained (energy-neutral) slip never relaxes (the L2 flow's
   tangential friction does: pear-l2 at 24/24 differs from the spline by 4.3e-8 in e).
 
-Neither choice meets the issue's 1e-4 (tau) and 1e-8 (e) at 24 elements. Not resolved.
+* pear-membrane, ALE P2/2 at 48 elements (214 s): tau_E = 1.22664e-2 s (2.9e-3 long; 24:
+  3.3e-2), e 1.6e-8 above (24: 1.5e-7): the bias converges, about like h^3.4, so the 1e-4
+  target would need several hundred elements.
+
+Neither choice meets the issue's 1e-4 (tau) and 1e-8 (e) at 24 or 48 elements. Tried and
+dropped (not in the code): an energy-descending tangential mesh slip (friction 1 and 1e-2,
+its numerical dissipation counted in W: 2e-5 of W) made the sphere + 0.2 P_2 mode's tau_E
+worse (12 elements, P2: 4.3 % and 6.6 % off instead of 1.2 %, the window's nonlinearity) and
+did not lower its locked e. Not resolved.
 
 oblate-membrane (v = 0.7 discocyte, volume released, membrane viscosity alone) starts singular
 in the continuum: the meridian is horizontal (z' = 0) on a circle r = 0.775 away from the
