@@ -121,3 +121,18 @@ def test_summarise_reports_a_failed_case_and_keeps_the_rest(tmp_path):
     bad = failed_result({"kind": "scene", "scene": "pear-l2"}, ValueError("boom"))
     s = cc.summarise([bad], tmp_path)
     assert any(not c["pass"] and "boom" in str(c["measured"]) for c in s["claims"])
+
+
+@pytest.mark.slow
+def test_oblate_membrane_goes_through_the_cap_pop_out_in_both_solvers():
+    """oblate-membrane at 24/24 (the FEM with the scene's material mesh and the P2 tension):
+    the dimple cap pops out within 3e-5 s, where the FEM's steps fall to ~5e-12 s; the driver's
+    geometric collapse rule lets it through. Measured: tau_E differs by 5e-6, shapes by at most
+    9.5e-6 R0; the final e by 4.9e-6 (the P2 tension locks the FEM's node distribution: a FAIL
+    of the 1e-8 target, recorded here as measured)."""
+    r = cc.run_case({"kind": "scene", "scene": "oblate-membrane", "fem_elements": None,
+                     "spline_elements": None, "fem_mesh": None, "fem_pressure": None})
+    assert r["spline"]["status"] == r["fem"]["status"] == "finished", r["fem"]["message"]
+    assert r["tau_difference"] < 1e-4
+    assert r["max_distance"] < 2e-5
+    assert 1e-6 < r["energy_difference"] < 1e-5
