@@ -7,8 +7,9 @@ on the unit sphere, with the geometry-independent tables cached as in a time ste
 thread, as in the relaxation driver). Goal: < 30 ms at 64 elements.
 
 Relaxation: the shipped scene (default ``stomatocyte-membrane-stokes``) is run once as a
-REFERENCE with tighter settings (rtol 1e-10, atol 1e-13, energy_tol 1e-10) at the same
-resolution; e_ref is its final energy (so the error measured is relaxation plus integration
+REFERENCE with tighter settings (rtol 1e-9 (``--ref-rtol``), atol 1e-12, energy_tol 1e-10) at
+the same resolution (at rtol 1e-10 the Newton iterates reach the round-off floor of the
+velocity: 1484 of 3247 attempts rejected and > 40 min for 25 s of the relaxation, measured); e_ref is its final energy (so the error measured is relaxation plus integration
 error, not the spatial discretisation error). t* is the first output time of the reference at
 which |e(t) - e_ref| <= 1e-6 |e_ref|. The TIMED run is the scene exactly as shipped, stopped at
 t* (``until = t*``): its wall time from the scene file to the end (initial equilibrium solve
@@ -56,7 +57,8 @@ def assembly_table(elements=(8, 16, 32, 64), degrees=(4, 5), repeats=7):
     return rows
 
 
-def relaxation_benchmark(name="stomatocyte-membrane-stokes", tol=1e-6, t_star=None, e_ref=None):
+def relaxation_benchmark(name="stomatocyte-membrane-stokes", tol=1e-6, t_star=None, e_ref=None,
+                         ref_rtol=1e-9):
     """dict: reference final energy, t*, timed run's wall (and CPU) time and its energy error.
     ``t_star`` (s) and ``e_ref`` given: the reference run is skipped (values of an earlier
     reference run)."""
@@ -66,7 +68,7 @@ def relaxation_benchmark(name="stomatocyte-membrane-stokes", tol=1e-6, t_star=No
     sc = load(name)
     tau = sc.viscous_time()
     ref_sc = dataclasses.replace(sc, integrator=dataclasses.replace(
-        sc.integrator, rtol=1e-10, atol=1e-13, energy_tol=1e-10, max_wall=3600.0))
+        sc.integrator, rtol=ref_rtol, atol=1e-3 * ref_rtol, energy_tol=1e-10, max_wall=3600.0))
     import tempfile
     from pathlib import Path
 
@@ -107,6 +109,7 @@ def main(argv=None):
     ap.add_argument("--t-star", type=float, default=None,
                     help="t* in s from an earlier reference run (skips the reference)")
     ap.add_argument("--e-ref", type=float, default=None, help="e_ref of that reference run")
+    ap.add_argument("--ref-rtol", type=float, default=1e-9, help="rtol of the reference run")
     args = ap.parse_args(argv)
     rows = assembly_table(tuple(map(int, args.elements.split(","))),
                           tuple(map(int, args.degrees.split(","))), args.repeats)
@@ -118,7 +121,8 @@ def main(argv=None):
         print(f"{p:6d} {n:8d} {aw:10.2f} {ac:9.2f} {dw:10.2f} {dc:9.2f}")
     if args.skip_relax:
         return 0
-    r = relaxation_benchmark(args.scene, t_star=args.t_star, e_ref=args.e_ref)
+    r = relaxation_benchmark(args.scene, t_star=args.t_star, e_ref=args.e_ref,
+                             ref_rtol=args.ref_rtol)
     print(f"\ncoupled relaxation '{r['scene']}' to |e - e_ref| <= 1e-6 |e_ref| (goal < 60 s)")
     for k, v in r.items():
         print(f"  {k:30s} {v:.6g}" if isinstance(v, float) else f"  {k:30s} {v}")

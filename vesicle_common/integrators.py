@@ -536,11 +536,11 @@ class Radau(Integrator):
     #: a step whose Newton needed more than this many iterations marks the Jacobian stale: the
     #: next step starts from a fresh one (None: keep it while Newton converges)
     refresh_iterations = None
-    #: likewise when the last contraction rate |dZ_k| / |dZ_k-1| of a converged Newton exceeds
-    #: this (an aged Jacobian: a fresh one contracts by ~5e-3 per iteration on the stokes
-    #: stomatocyte, an old one by 0.1-0.5); None: off. Measured on stomatocyte-membrane-stokes
-    #: to t = 0.3 s: f evaluations 3541 (off, 3 Jacobians) -> 3236 (0.1, 9 Jacobians), the
-    #: same trajectory (e to 1e-13)
+    #: likewise when the first contraction |dZ_2| / |dZ_1| of a converged Newton exceeds this
+    #: (an aged Jacobian: a fresh one contracts by ~5e-3 on the stokes stomatocyte, an old one
+    #: by 0.1-0.5; the first, because later iterates reach the round-off floor of f at tight
+    #: rtol, where the last ratio measured noise and refreshed the Jacobian at nearly every step
+    #: at rtol 1e-10); None: off
     refresh_rate = 0.1
 
     def __init__(self, *args, **kwargs):
@@ -599,7 +599,10 @@ class Radau(Integrator):
                     return True, Z
                 continue
             norm = rms_norm(dZ, scale)
-            self.newton_rate = None if old is None or old == 0.0 else norm / old
+            if k == 1:  # the first contraction: the Jacobian's quality, before round-off
+                self.newton_rate = None if old == 0.0 else norm / old
+            elif k == 0:
+                self.newton_rate = None
             if norm == 0.0:
                 return True, Z
             if self.newton_stop == "simple":
