@@ -41,8 +41,8 @@ in tau_E = 1.22310e-2 s and 5e-11 in e = 1.38744049):
 
 * sphere + 0.2 P_2, membrane, volume free (tau_E -> 1/18 tau as the amplitude vanishes): the
   spline at 12 and 24 spans gives tau_E = 5.61978e-2 tau both; the FEM at 24 elements with P2
-  (material or adaptive mesh) tau_E within 5e-6 and 9e-5 of it but e locked 1.1e-7 and 1.3e-7
-  above the sphere (1.8e-6 at 12: O(h^4)); material P2/2 tau_E 4.7e-4 (12: 1.9e-2) off, e
+  (material or adaptive mesh) tau_E within 5e-6 and 1.0e-4 of it but e locked 1.1e-7 and 1.3e-7
+  above the sphere (1.8e-6 at 12: O(h^4)); material P2/2 tau_E 4.6e-4 (12: 1.9e-2) off, e
   3e-9 above; ALE ("normal") P2/2 at 12: tau_E 1.6e-5 off, e 3e-9 above.
 * pear-membrane, 24 elements: P2 stalls with every mesh (material 2.4e-5, adaptive 1.6e-5
   above the reference e); P2/2 finishes with tau_E 2.0 % (ALE, no slip), 3.3 % (ALE with the
@@ -56,7 +56,11 @@ in tau_E = 1.22310e-2 s and 5e-11 in e = 1.38744049):
 
 * pear-membrane, ALE P2/2 at 48 elements (214 s): tau_E = 1.22664e-2 s (2.9e-3 long; 24:
   3.3e-2), e 1.6e-8 above (24: 1.5e-7): the bias converges, about like h^3.4, so the 1e-4
-  target would need several hundred elements.
+  target would need several hundred elements. pear-membrane-free (the spline at 24 and 48
+  spans: tau_E = 2.9007e-3 s both, 2.4e-5 apart; its local decay time falls monotonically to
+  2.780 ms at the window's end, the sphere's linearised 1/(2 gamma_2) = tau/18 = 2.778 ms):
+  ALE P2/2 tau_E 48 % long at 24 elements, 2.1 % at 48, the local decay time turning up again
+  at the window's end (to 15 ms at 24, 3.1 ms at 48: the FEM's slow spurious tail).
 
 Neither choice meets the issue's 1e-4 (tau) and 1e-8 (e) at 24 or 48 elements. Tried and
 dropped (not in the code): an energy-descending tangential mesh slip (friction 1 and 1e-2,
