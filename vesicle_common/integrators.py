@@ -540,8 +540,15 @@ class Radau(Integrator):
     #: (an aged Jacobian: a fresh one contracts by ~5e-3 on the stokes stomatocyte, an old one
     #: by 0.1-0.5; the first, because later iterates reach the round-off floor of f at tight
     #: rtol, where the last ratio measured noise and refreshed the Jacobian at nearly every step
-    #: at rtol 1e-10); None: off
-    refresh_rate = 0.1
+    #: at rtol 1e-10); None: off (the default). Measured on stomatocyte-membrane-stokes: to
+    #: t = 0.3 s 3521 -> 3281 f evaluations with 0.1; to t = 20 s (outputs every 0.25 s)
+    #: 30807 -> 38250, more Jacobians without fewer rejections; so it stays off
+    refresh_rate = None
+    #: ... and only when that Newton took more than this many iterations (near equilibrium
+    #: the first correction is already at the round-off floor, and the ratio of two round-off
+    #: corrections refreshed the Jacobian at nearly every step: 42535 f evaluations in 518
+    #: steps on stomatocyte-membrane-stokes to t = 20 s, measured)
+    refresh_min_iterations = 3
 
     def __init__(self, *args, **kwargs):
         self.J = None
@@ -652,7 +659,8 @@ class Radau(Integrator):
         if self.refresh_iterations is not None and self.newton_iterations > self.refresh_iterations:
             self._stale = True
         rate = getattr(self, "newton_rate", None)
-        if self.refresh_rate is not None and rate is not None and rate > self.refresh_rate:
+        if (self.refresh_rate is not None and rate is not None and rate > self.refresh_rate
+                and self.newton_iterations > self.refresh_min_iterations):
             self._stale = True
         return True, t + h, y_new, h * factor, ""
 
