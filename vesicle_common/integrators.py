@@ -533,16 +533,14 @@ class Radau(Integrator):
     #: the "simple" stop: |dZ| <= newton_tol in the scaled RMS norm (1 = the local error
     #: tolerance)
     newton_tol = 1e-3
-    #: a step whose Newton needed more than this many iterations marks the Jacobian stale: the
-    #: next step starts from a fresh one (None: keep it while Newton converges)
-    refresh_iterations = None
-    #: likewise when the first contraction |dZ_2| / |dZ_1| of a converged Newton exceeds this
-    #: (an aged Jacobian: a fresh one contracts by ~5e-3 on the stokes stomatocyte, an old one
-    #: by 0.1-0.5; the first, because later iterates reach the round-off floor of f at tight
-    #: rtol, where the last ratio measured noise and refreshed the Jacobian at nearly every step
-    #: at rtol 1e-10); None: off (the default). Measured on stomatocyte-membrane-stokes: to
-    #: t = 0.3 s 3521 -> 3281 f evaluations with 0.1; to t = 20 s (outputs every 0.25 s)
-    #: 30807 -> 38250, more Jacobians without fewer rejections; so it stays off
+    #: a converged Newton whose first contraction |dZ_2| / |dZ_1| exceeds this marks the
+    #: Jacobian stale: the next step starts from a fresh one (an aged Jacobian: a fresh one
+    #: contracts by ~5e-3 on the stokes stomatocyte, an old one by 0.1-0.5; the first, because
+    #: later iterates reach the round-off floor of f at tight rtol, where the last ratio
+    #: measured noise and refreshed the Jacobian at nearly every step at rtol 1e-10); None: off
+    #: (the default). Measured on stomatocyte-membrane-stokes: to t = 0.3 s 3521 -> 3281 f
+    #: evaluations with 0.1; to t = 20 s (outputs every 0.25 s) 30807 -> 38250, more Jacobians
+    #: without fewer rejections; so it stays off
     refresh_rate = None
     #: ... and only when that Newton took more than this many iterations (near equilibrium
     #: the first correction is already at the round-off floor, and the ratio of two round-off
@@ -656,8 +654,6 @@ class Radau(Integrator):
             return False, t, y, h * factor, ""
         self.f = self.eval(t + h, y_new)
         self.Z_prev = (Z, h)
-        if self.refresh_iterations is not None and self.newton_iterations > self.refresh_iterations:
-            self._stale = True
         rate = getattr(self, "newton_rate", None)
         if (self.refresh_rate is not None and rate is not None and rate > self.refresh_rate
                 and self.newton_iterations > self.refresh_min_iterations):

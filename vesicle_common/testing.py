@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 #: a sphere plus amplitude P_2 in SI units, volume free; format keys: name, diss (one
-#: dissipation), amp, n (elements), until and every (s)
+#: dissipation), amp, n (elements), mesh (a ``mesh = ...`` line or nothing), until and every (s)
 MODE_SCENE = """
 name = "{name}"
 [initial]
@@ -19,7 +19,7 @@ dissipation = ["{diss}"]
 constrain_volume = false
 [discretization]
 elements = {n}
-[integrator]
+{mesh}[integrator]
 method = "radau"
 rtol = 1e-8
 atol = 1e-11
@@ -30,7 +30,8 @@ every = {every}
 
 
 def mode_scene(diss: str, until: float, every: float, amp: float, n: int,
-               name: str | None = None) -> str:
-    """:data:`MODE_SCENE` filled in (default name ``mode-<diss>``)."""
+               name: str | None = None, mesh: str | None = None) -> str:
+    """:data:`MODE_SCENE` filled in (default name ``mode-<diss>``; ``mesh`` the
+    ``[discretization] mesh``, default the scene default)."""
     return MODE_SCENE.format(name=name or f"mode-{diss}", diss=diss, until=until, every=every,
-                             amp=amp, n=n)
+                             amp=amp, n=n, mesh="" if mesh is None else f'mesh = "{mesh}"\n')

@@ -57,7 +57,6 @@ def test_model_interface_and_projection():
 
 
 def test_refuses_an_unknown_mesh_option():
-    text = mode_scene(diss="l2", until=1e-3, every=1e-4, amp=0.01, n=12).replace(
-        "elements = 12", "elements = 12\nmesh = \"spring\"")
+    text = mode_scene(diss="l2", until=1e-3, every=1e-4, amp=0.01, n=12, mesh="spring")
     with pytest.raises(ValueError):
         FemModel(loads(text))

@@ -20,8 +20,7 @@ from vesicle_common.testing import mode_scene
 
 
 def _model(n=12, diss="membrane", amp=0.05, pressure=None):
-    text = mode_scene(diss=diss, until=3e-2, every=1e-3, amp=amp, n=n).replace(
-        f"elements = {n}", f"elements = {n}\nmesh = \"normal\"")
+    text = mode_scene(diss=diss, until=3e-2, every=1e-3, amp=amp, n=n, mesh="normal")
     return FemModel(loads(text), pressure=pressure)
 
 
@@ -87,8 +86,7 @@ def test_ale_membrane_mode_energy_identity():
     constraint and the node-spacing slip, to t = 1e-2 s (0.2 tau). Measured: identity 6.9e-10
     per interval (body, 20 intervals), cumulative 5.2e-11 (12 elements to 3e-2 s: 7.2e-9,
     1.3e-10); without the keep constraint (the former ALE) 0.16-0.25 on oblate-membrane."""
-    text = mode_scene(diss="membrane", until=1e-2, every=5e-4, amp=0.05, n=8).replace(
-        "elements = 8", "elements = 8\nmesh = \"normal\"")
+    text = mode_scene(diss="membrane", until=1e-2, every=5e-4, amp=0.05, n=8, mesh="normal")
     s = run(loads(text), out=False, quiet=True)
     assert s["status"] == "finished" and s["mesh"] == "normal"
     assert s["energy_identity_error_body"] < 5e-9
@@ -123,8 +121,7 @@ def test_normal_force_option_keeps_the_identity_and_needs_the_ale_mesh():
     of a normal force is not normal between the nodes), and the option refuses a material
     mesh."""
     m = _model(n=12, pressure="P2")
-    text = mode_scene(diss="membrane", until=3e-2, every=1e-3, amp=0.05, n=12).replace(
-        "elements = 12", "elements = 12\nmesh = \"normal\"")
+    text = mode_scene(diss="membrane", until=3e-2, every=1e-3, amp=0.05, n=12, mesh="normal")
     mn = FemModel(loads(text), pressure="P2", force="normal")
     x = mn.x(mn.y0)
     f, fn_ = m.op.force(x), mn.op.force(x)
@@ -137,8 +134,7 @@ def test_normal_force_option_keeps_the_identity_and_needs_the_ale_mesh():
 
 
 def _adaptive_model(n=12, amp=0.05, pressure=None):
-    text = mode_scene(diss="membrane", until=3e-2, every=1e-3, amp=amp, n=n).replace(
-        f"elements = {n}", f"elements = {n}\nmesh = \"adaptive\"")
+    text = mode_scene(diss="membrane", until=3e-2, every=1e-3, amp=amp, n=n, mesh="adaptive")
     return FemModel(loads(text), pressure=pressure)
 
 
@@ -180,8 +176,7 @@ def test_adaptive_membrane_mode_energy_identity():
     """Sphere + 0.05 P_2 under membrane viscosity, 8 elements, mesh = "adaptive", P2 tension, to
     t = 1e-2 s: the energy identity per interval (body) and cumulatively, the area. Measured:
     6.9e-10 per interval, 7.4e-11 cumulative, area 3e-16."""
-    text = mode_scene(diss="membrane", until=1e-2, every=5e-4, amp=0.05, n=8).replace(
-        "elements = 8", "elements = 8\nmesh = \"adaptive\"")
+    text = mode_scene(diss="membrane", until=1e-2, every=5e-4, amp=0.05, n=8, mesh="adaptive")
     s = run(loads(text), out=False, quiet=True)
     assert s["status"] == "finished" and s["mesh"] == "adaptive"
     assert s["energy_identity_error_body"] < 1e-6

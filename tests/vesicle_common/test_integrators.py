@@ -306,7 +306,7 @@ def test_radau_refreshes_an_aged_jacobian():
         return -k * (y - np.cos(t)) - 50.0 * y ** 3
 
     def run(rate):
-        cls = type("R", (I.Radau,), {"refresh_rate": rate, "refresh_iterations": None})
+        cls = type("R", (I.Radau,), {"refresh_rate": rate})
         s = cls(f, 0.0, np.array([1.0, 0.5]), 3.0, rtol=1e-7, atol=1e-10)
         iters = 0
         while s.status == "running":

@@ -93,7 +93,7 @@ def linear_rates(dissipation: str, elements: int, degree: int):
     return eigh(0.5 * (Kz + Kz.T), 0.5 * (Dz + Dz.T), eigvals_only=True), basis, P, Z
 
 
-def _euler_stable(basis, P0, dissipation, h, steps=EULER_STEPS, dP=None) -> bool:
+def _euler_stable(basis, P0, dissipation, h, dP, steps=EULER_STEPS) -> bool:
     """Explicit Euler (area projected) at step h is stable: the separation of two trajectories,
     from P0 (the discrete sphere) and from P0 + dP (dP tiny, admissible), has shrunk after
     ``steps`` steps.
