@@ -14,8 +14,27 @@ Reduced units: kappa = 1, S0 = 4 pi (R0 = 1), V0 = v 4 pi / 3, C0 = c0. The repo
 pressure are the multipliers sigma and p above (reduced by kappa / R0^2 and kappa / R0^3).
 
 The parametrisation penalty ``k3 A`` (seed: A = ∫ (a')^2 dS) removes the reparametrisation null
-space; it biases the energy at second order in k3 only, and the default weight is chosen where
-that bias is below 1e-12 (measured in ``tests/spline_ref/test_statics.py``).
+space. On a shape the spline space resolves, its bias of the energy is second order in k3 and
+below 1e-12 at the default weight (``tests/spline_ref/test_statics.py``). On an under-resolved one
+it is first order and large: the stomatocyte at v = 0.55 on 24 quintic spans has e 1.19e-3 above
+the reference solver's at c0 = 0.2 (its neck, 0.21, is wide enough to escape the neck grading)
+and 1.02e-4 above at c0 = 0 (graded), because the penalty fixes a parametrisation in which the
+24 spans cannot resolve the neck. ``polish=True`` (Newton method only) therefore ends with a
+continuation of the weight down to :data:`PENALTY_FLOOR` (factors of :data:`PENALTY_STEP`, each
+Newton started from the last solution; it stops at the first level that does not converge and
+keeps the last one that did). The relaxations start from polished shapes
+(:func:`spline_ref.relaxation.initial_curve`). It is not the default: it lowers the error at
+every resolution but spoils the a-priori order the convergence studies check (prolate v = 0.8,
+degree 3, 16/24/32 spans: e errors 1.82e-5, 3.21e-6, 9.75e-7, order 4.3, polished 5.13e-6,
+1.40e-6, 6.20e-7, order ~3). Measured (errors of e against the reference solver,
+verification.reference, at v = 0.55): c0 = 0.2, 24 spans 1.19e-3 -> 3.45e-7, 48 spans 1.44e-8 ->
+7.2e-9; c0 = 0, 24 spans 1.02e-4 -> 1.36e-6. Below 1e-6 Newton no longer converges on 24 spans
+(the reparametrisation directions become singular). The result's ``penalty`` is the weight
+reached, and the reduced-Hessian eigenvalues are those at that weight: the parametrisation ones
+are ~k3 > 0 (prolate v = 0.8, 24 spans: the smallest falls from 0.88 to 1.2e-4), so
+``min_reduced_eigenvalue`` still tells a stable shape (> 0) from an unstable one (< 0) but is no
+longer the shape's own smallest eigenvalue. Shapes the spline space resolves move by little
+(prolate v = 0.8 and oblate v = 0.7 on 24 spans: e changes by -2e-11 and -1e-10).
 
 Branches: prolate and oblate from spheroids; the stomatocyte from the oblate by continuation of an
 extra constraint on the up-down asymmetry ``alpha = (z_S + z_N)/2 - z_centroid`` until the released
@@ -41,6 +60,9 @@ DEFAULT_DEGREE = 5
 MIN_ELEMENTS = 4
 #: weight of the parametrisation penalty, in units of kappa / R0^2 (see module docstring)
 DEFAULT_PENALTY = 1e-2
+#: the Newton method continues the weight down to this (module docstring)
+PENALTY_FLOOR = 1e-6
+PENALTY_STEP = 10.0
 S0 = 4.0 * np.pi
 #: c0 = 0 branch ends from the reference solver's phase diagram (issue 3): the stomatocyte fold
 #: and the reduced volume where the oblate's poles touch
@@ -205,6 +227,8 @@ class EquilibriumResult:
     P: np.ndarray = field(default=None, repr=False)
     basis: SplineBasis = field(default=None, repr=False)
     solver: str = "spline"
+    #: the parametrisation penalty's weight at the returned shape (module docstring)
+    penalty: float = float("nan")
 
     def sample(self, u):
         """(r, z) of the meridian at parameters u in [0, 1] (u = 0 south pole)."""
@@ -214,7 +238,7 @@ class EquilibriumResult:
         keys = ("solver", "branch", "reduced_volume", "c0", "energy", "area", "volume",
                 "tension", "pressure", "elements", "degree", "seconds", "converged",
                 "iterations", "kkt_residual", "method", "message", "detected_branch",
-                "min_reduced_eigenvalue")
+                "min_reduced_eigenvalue", "penalty")
         d = {k: getattr(self, k) for k in keys}
         for k, v in d.items():
             if isinstance(v, (np.floating, np.integer, np.bool_)):
@@ -440,14 +464,31 @@ def _solve_branch(solver: Solver, branch, v):
 
 
 def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=None,
-                method="newton", penalty=DEFAULT_PENALTY, tol=1e-10, nquad=None):
+                method="newton", penalty=DEFAULT_PENALTY, tol=1e-10, nquad=None, polish=False):
     # the dense systems are small (~100-300 unknowns): multithreaded BLAS only adds overhead
     with threadpool_limits(limits=1, user_api="blas"):
         return _equilibrium(reduced_volume, c0, branch, elements, degree, method, penalty, tol,
-                            nquad)
+                            nquad, polish)
 
 
-def _equilibrium(reduced_volume, c0, branch, elements, degree, method, penalty, tol, nquad):
+def _relax_penalty(solver: Solver, branch, x, info, v):
+    """Continue the penalty weight down to PENALTY_FLOOR from a converged (x, info); returns
+    the last converged (x, info) and its weight (module docstring)."""
+    k = solver.penalty
+    while k / PENALTY_STEP >= PENALTY_FLOOR * (1.0 - 1e-9):
+        solver.penalty = k / PENALTY_STEP
+        xn, info_n = solver.newton(x, v, lam=info.multipliers)
+        geom = Geometry(solver.basis, solver.T @ xn)
+        if not (info_n.converged and _valid(geom)
+                and classify(solver.basis, solver.T @ xn, solver.c0) == branch):
+            break
+        x, info, k = xn, info_n, solver.penalty
+    solver.penalty = k
+    return x, info, k
+
+
+def _equilibrium(reduced_volume, c0, branch, elements, degree, method, penalty, tol, nquad,
+                 polish=False):
     """Equilibrium shape on ``branch`` at reduced volume v and reduced spontaneous curvature c0.
 
     Returns an :class:`EquilibriumResult` (energy e = E / 8 pi kappa, multipliers, counters,
@@ -467,6 +508,9 @@ def _equilibrium(reduced_volume, c0, branch, elements, degree, method, penalty, 
     v = float(reduced_volume)
     if method == "newton":
         x, info = _solve_branch(solver, branch, v)
+        if polish and info.converged and v < 1.0:
+            x, info, reached = _relax_penalty(solver, branch, x, info, v)
+            solver.penalty_reached = reached
     else:
         from .augmented_lagrangian import solve as al_solve
 
@@ -497,4 +541,5 @@ def _result(solver, branch, v, P, info, seconds, method):
         elements=basis.elements, degree=basis.degree, seconds=seconds, converged=converged,
         iterations=solver.iterations, kkt_residual=float(info.residual), method=method,
         message=msg, detected_branch=detected, min_reduced_eigenvalue=ev_min, P=P, basis=basis,
+        penalty=float(getattr(solver, "penalty_reached", solver.penalty)),
     )

@@ -96,6 +96,23 @@ def test_stomatocyte_branch():
     assert 0 < sto.energy - ref < 1e-5  # measured 5.5e-6 at 32 elements
 
 
+def test_penalty_polish_removes_the_parametrisation_bias_of_a_narrow_neck():
+    """The stomatocyte at v = 0.55, c0 = 0.2 on 24 quintic spans: with the default penalty e is
+    1.19e-3 above the reference solver's (the penalty fixes a parametrisation that cannot
+    resolve the neck), polished down to the weight 1e-6 it is 3.45e-7 above (measured); the
+    polished shape is still a stable stomatocyte."""
+    from verification.reference import equilibrium as reference
+
+    ref = reference(0.55, 0.2, "stomatocyte").to_dict()["energy"]
+    raw = equilibrium(0.55, 0.2, "stomatocyte", elements=24, degree=5)
+    pol = equilibrium(0.55, 0.2, "stomatocyte", elements=24, degree=5, polish=True)
+    assert raw.converged and pol.converged and pol.detected_branch == "stomatocyte"
+    assert raw.penalty == pytest.approx(1e-2) and pol.penalty == pytest.approx(1e-6)
+    assert 1e-3 < raw.energy / ref - 1 < 1.5e-3
+    assert 0 < pol.energy / ref - 1 < 1e-6
+    assert pol.min_reduced_eigenvalue > 0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("degree,min_order", [(4, 7.0), (5, 10.0)])
 def test_stomatocyte_converges_and_agrees_at_64(degree, min_order):
