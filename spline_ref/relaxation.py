@@ -223,7 +223,17 @@ def mesh_velocity(basis: SplineBasis, P, V, weight: float = MESH_TANGENTIAL_WEIG
     dropped tangential velocity, and near a well-resolved equilibrium (where dE/dP lies almost
     in the span of dS/dP and dV/dP) that correction becomes ill-conditioned: on the
     stomatocyte at 32 elements the linearised flow grew a complex pair with Re = +7 / tau and
-    Radau's steps shrank 10-fold."""
+    Radau's steps shrank 10-fold.
+
+    Near an equilibrium the energy row of ``keep`` is nearly a combination of the area and
+    volume rows: it constrains the slip only along their small residual, whose direction turns
+    quickly with P, so U is strongly curved in P there. Measured on stomatocyte-membrane-stokes
+    (the former, unpolished initial shape; ratio of the second to the first central difference
+    of U along a random direction at a 1e-8 perturbation): 5e-6, 3e-5, 1.2e-4 at t = 1.25, 5,
+    10 s, against 1.5e-6, 1.2e-6, 2.4e-7 without the energy row (which, unconstrained, would
+    change E at 28 to 645 times the dissipation rate) and 2.1e-6 with the slip's rate cut to
+    0.01. That curvature, not round-off, made Radau's Newton fail on steps of ~0.25 s in the
+    tail (211 of 213 rejections to t = 20 s were Newton failures)."""
     from .dissipation import l2_normal, l2_tangential, rows
 
     geom = Geometry(basis, P) if geom is None else geom

@@ -540,7 +540,12 @@ class Radau(Integrator):
     #: measured noise and refreshed the Jacobian at nearly every step at rtol 1e-10); None: off
     #: (the default). Measured on stomatocyte-membrane-stokes: to t = 0.3 s 3521 -> 3281 f
     #: evaluations with 0.1; to t = 20 s (outputs every 0.25 s) 30807 -> 38250, more Jacobians
-    #: without fewer rejections; so it stays off
+    #: without fewer rejections (Newton failures on long steps where the ALE mesh velocity is
+    #: strongly curved, which no fresh Jacobian cures: spline_ref.relaxation.mesh_velocity); so
+    #: it stays off. Also tried and dropped (2026-12-21, same run to t = 20 s): a step limit from
+    #: the Newton contraction (next h <= h 0.3 / rate; 17611 f evaluations in 967 steps, against
+    #: 28159 in 492 without, the unpolished initial shape) and a
+    #: cap after a Newton failure growing 1.5x per step (14786 in 538)
     refresh_rate = None
     #: ... and only when that Newton took more than this many iterations (near equilibrium
     #: the first correction is already at the round-off floor, and the ratio of two round-off
