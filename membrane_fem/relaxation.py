@@ -68,6 +68,52 @@ its numerical dissipation counted in W: 2e-5 of W) made the sphere + 0.2 P_2 mod
 worse (12 elements, P2: 4.3 % and 6.6 % off instead of 1.2 %, the window's nonlinearity) and
 did not lower its locked e. Not resolved.
 
+Slaved parametrisation (``pressure = "P2+slaved"``, :class:`SlavedSlip`, material mesh): the
+P2 velocity V (no spurious modes) plus a fast slip s of the parametrisation, U = V + s. The
+statics' minimiser (E + P_s, P_s the node-spacing functional) is a stationary point of the P2
+flow, so the flow only needs its parametrisation carried, fast, to where the discrete energy is
+stationary under it. s = Sc a: Sc spans the 2N discrete reparametrisations (Hermite
+interpolants of alpha x_u, :func:`reparametrisation_directions`: node positions AND tangent
+lengths) plus two compensations (M^-1 dS/dx and a rigid z shift; with the volume M^-1 dV/dx)
+that make dS/dx . s = 0 and int s_z dS = 0 exact; a is a Newton step per SLAVED_TIME on
+E + P_s along Sc (its Hessian there, made positive definite). Derivation notes, measured:
+
+* the unlock condition: at V = 0, s = 0 the gradient is orthogonal to ker L^T (P2 motions)
+  and to Sc; [ker L^T, Sc] must span every area- and centroid-preserving motion (nfree - 2).
+  It does (12, 24 elements: 46/48, 94/96). Without the compensations it is two short (44) and
+  the sphere mode locked at e = 1 + 9.9e-7 (the Newton step on the missing two directions held
+  all of it);
+* the slip needs P_s (weight 1): E alone has no minimum in the reparametrisations (discrete
+  sphere: softest slip stiffness 3e-4 at 12 elements, -1.3e-3 at 24; with P_s 0.041, 0.014);
+* the slip must follow the curve: a slip constrained only by a weak normal condition
+  (int (s . n)(v . n) dS = 0 for v in ker L^T, friction 1e-8 of mu, L2 metric) spans the
+  right space but blew up within 1.4e-6 s (sphere mode, amplitude 0.2, 12 elements; the
+  Jacobian of that slip on its span has rates down to -10/eps at the amplitude-0.01 initial
+  state, while the reparametrisation slip's are all positive there, >= 0.078/eps); with the L2
+  metric the reparametrisation slip (SLAVED_TIME 1e-4) ran 6.5e-3 s and then failed in a Radau
+  step (stiffness ratio ~1e8: the L2 metric spreads the slip rates over 0.03..9e3 / eps); the
+  Hessian metric makes them about 1/SLAVED_TIME;
+* energy: dE/dt = -2 W - 2 W_slip, W_slip = -(1/2) dE/dx . s (:meth:`FemModel.observe`
+  reports it; the driver integrates W only). The initial state is slaved first
+  (:meth:`SlavedSlip.slave`: 25 Newton steps at 12 elements, 2 at 24, e down by 1.4e-6 and
+  8.8e-8 on the sphere mode), which removes the initial slip transient.
+
+Measured (sphere + 0.2 P_2, membrane, volume free, to 0.06 s with outputs every 1e-3 s; the
+spline on this scene: tau_E = 5.616944e-2 tau at 24 spans, 5.616941e-2 at 48, e_inf 1 +
+5.2e-9 and 1 + 7e-11; the 5.61978e-2 above came from other output settings): 12 elements tau_E
+= 5.616979e-2 (6.7e-6 from the spline's 48), e_inf 1 + 6.9e-12 (the discrete sphere's
+own error: unlocked), 21 s; 24 elements 5.616947e-2 (1.1e-6), e_inf 1 + 1.9e-12, 56 s;
+SLAVED_TIME 1e-4 instead of 1e-3 changes tau_E by 4e-7. Energy identity per body interval
+5.0e-6 at 12 elements (the slip's share of the dissipation <= 2.6e-6 per interval; 1.8e-6 with
+SLAVED_TIME 1e-4). pear-membrane, 24 elements: tau_E = 1.223086e-2 s (1.1e-5 from the spline's
+48 spans), e_inf 1.38744045708 (the FEM statics' prolate at v = 0.8, 24 elements:
+1.38744045708), final e 1.38744051339 (2.3e-8 above the spline's 1.38744049, the stopping rule
+on each solver's discretisation), identity per body interval 1.1e-5 (slip share <= 7.7e-7),
+92 s; 48 elements: tau_E = 1.223095e-2 s (4.0e-6), e_inf 1.38744043313 (the statics at 48:
+1.38744043313), final e 1.38744048945 (within the spline's printed 1.38744049), identity per
+body interval 1.2e-6 with W alone, 1.1e-7 with the slip's share added (<= 1.2e-6 per
+interval), 355 s (ALE P2/2: 214 s, tau_E 2.9e-3 long).
+
 oblate-membrane (v = 0.7 discocyte, volume released, membrane viscosity alone) starts singular
 in the continuum: the meridian is horizontal (z' = 0) on a circle r = 0.775 away from the
 poles, and the axial sliding of the dimple cap inside it relative to the rim is not resisted by
@@ -91,6 +137,7 @@ the velocity only (the distribution of the area element is not projected).
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.polynomial import legendre
 from threadpoolctl import threadpool_limits
 
@@ -315,6 +362,157 @@ def mesh_velocity(op, x, V, weight: float = MESH_TANGENTIAL_WEIGHT, keep=None, s
     return U
 
 
+# ------------------------------------------------------------------------------ slaved parametrisation
+#: pressure = "P2+slaved": the slip's friction, in the flow's reduced time unit (the slip relaxes
+#: the parametrisation in about this time; measured: tau_E of the sphere mode the same to 4e-7
+#: at 1e-3 and 1e-4, module doc)
+SLAVED_TIME = 1e-3
+#: the suffix of ``pressure`` that turns the slaved slip on ("P2+slaved")
+SLAVED_SUFFIX = "+slaved"
+#: weight of the node-spacing functional (:func:`membrane_fem.functionals.spacing_penalty`) in
+#: the slip's energy: it holds the node positions, as in the statics (without it the discrete
+#: sphere's softest slip mode has a stiffness of 3e-4 at 12 elements, -1e-3 at 24: no minimum)
+SLAVED_SPACING = 1.0
+#: eigenvalues of the slip's Hessian below this fraction of the largest are raised to it (and
+#: negative ones flipped) so that the slip metric is positive definite
+SLAVED_FLOOR = 1e-6
+#: Newton iterations of the initial slaving (the initial state's parametrisation is carried to
+#: the slaved one before the flow starts; its shape changes only by the slip's weak normal part)
+SLAVED_INITIAL_ITERATIONS = 30
+
+
+def node_second_derivatives(curve) -> np.ndarray:
+    """(nodes, nfield) linear map of one field's DOFs to its d2/du2 at each node, the mean of
+    the two adjacent elements' (one-sided at the poles; the cubic's x'' jumps at a node)."""
+    h = np.diff(curve.nodes)
+    nn = curve.nodes.size
+    val, slo = curve.r_value, curve.r_slope  # field-local indices (the z field: + nfield)
+    D = np.zeros((nn, curve.nfield))
+    cnt = np.zeros(nn)
+    e = np.arange(nn - 1)
+    # x''(1) of element e (its right end, node e + 1) and x''(0) (its left end, node e)
+    for node, c in ((e + 1, (6.0, 2.0, -6.0, 4.0)), (e, (-6.0, -4.0, 6.0, -2.0))):
+        for dof, ci, p in ((val[e], c[0], 2), (slo[e], c[1], 1), (val[e + 1], c[2], 2),
+                           (slo[e + 1], c[3], 1)):
+            np.add.at(D, (node, dof), ci / h**p)
+        np.add.at(cnt, node, 1.0)
+    return D / cnt[:, None]
+
+
+def reparametrisation_directions(curve, x, D2=None) -> np.ndarray:
+    """(ndof, 2 N): the Hermite interpolants of alpha x_u, x_u = dx/du, for alpha the cubic
+    Hermite basis functions that vanish at the poles (N - 1 interior node values, N + 1 node
+    slopes): the infinitesimal reparametrisations u -> u + alpha(u) of the discrete curve. At
+    node k the value function moves (x_k, x'_k) by (x'_k, x''_k) (x'' the two-sided mean,
+    :func:`node_second_derivatives`), the slope function by (0, x'_k). Linear in x; pole
+    regularity is kept (r = 0 and z' = 0 at the poles are not touched)."""
+    D2 = node_second_derivatives(curve) if D2 is None else D2
+    nf, nn = curve.nfield, curve.nodes.size
+    val, slo = curve.r_value, curve.r_slope
+    inner = np.arange(1, nn - 1)
+    out = np.zeros((curve.ndof, inner.size + nn))
+    for off in (0, nf):
+        xf = x[off:off + nf]
+        xs = xf[slo]  # x'_k
+        xss = D2 @ xf  # x''_k
+        j = np.arange(inner.size)
+        out[off + val[inner], j] = xs[inner]
+        out[off + slo[inner], j] = xss[inner]
+        out[off + slo, inner.size + np.arange(nn)] = xs
+    return out
+
+
+class SlavedSlip:
+    """The parametrisation's slip of pressure = "P2+slaved": the DOF velocity is U = V + s, V
+    the physical (P2) velocity, s a fast relaxation of the parametrisation toward where the
+    discrete energy is stationary under it (module doc).
+
+    s = Sc a, Sc (nfree, 2N) the reparametrisation directions (:func:`reparametrisation_
+    directions`) plus small compensations (the L2 representatives M^-1 dS/dx, M^-1 dV/dx and,
+    with the translation constraint, a rigid z shift) combined so that dS/dx . s = 0 (dV/dx . s
+    = 0, int s_z dS = 0) exactly; a minimises (time/2) a^T K a + dF/dx . Sc a, F = E +
+    ``spacing`` P_s, K the Hessian of F on Sc made positive definite (:data:`SLAVED_FLOOR`):
+    a Newton step per ``time`` (reduced). Then dE/dt = -2 W - 2 W_slip with W_slip =
+    -(1/2) dE/dx . s (what the driver's identity leaves out; :meth:`FemModel.observe`)."""
+
+    def __init__(self, op, volume: bool, time: float | None = None,
+                 spacing: float | None = None, floor: float | None = None):
+        self.op, self.curve, self.volume = op, op.curve, volume
+        self.time = SLAVED_TIME if time is None else time
+        self.spacing = SLAVED_SPACING if spacing is None else spacing
+        self.floor = SLAVED_FLOOR if floor is None else floor
+        self.D2 = node_second_derivatives(self.curve)
+        self.ez = np.zeros(self.curve.ndof)
+        self.ez[self.curve.z_value] = 1.0
+
+    def directions(self, x, q=None, G=None):
+        """(Sc (nfree, 2N), constraint gradients (nfree, k))."""
+        from membrane_fem.dissipation import l2_coefficients
+
+        op, fr = self.op, self.curve.free
+        q = self.curve.jet(x) if q is None else q
+        G = keep_gradients(op, x, q) if G is None else G
+        S = reparametrisation_directions(self.curve, x, self.D2)[fr]
+        M = op.tab.matrix(l2_coefficients(q, 1.0, 1.0))[np.ix_(fr, fr)]
+        C = [G[fr, 1]] + ([G[fr, 2]] if self.volume else [])
+        comp = [np.linalg.solve(M, c) for c in C]
+        if op.flow.translation:
+            r, dr, dz = q[0], q[1], q[4]
+            T = np.zeros((6,) + r.shape)
+            T[3] = 2.0 * np.pi * r * np.sqrt(dr * dr + dz * dz)
+            C.append(op.tab.vector(T)[fr])
+            comp.append(self.ez[fr])
+        C = np.array(C).T
+        Sf = np.hstack([S, np.array(comp).T])
+        N = sla.null_space(C.T @ Sf, rcond=1e-13)
+        return Sf @ N, C
+
+    def __call__(self, x, q=None, G=None, time=None):
+        """(s (ndof,), W_slip) at x; ``time`` overrides the relaxation time (1: a Newton step)."""
+        from membrane_fem.functionals import Jet2
+
+        op, fr, curve = self.op, self.curve.free, self.curve
+        q = curve.jet(x) if q is None else q
+        G = keep_gradients(op, x, q) if G is None else G
+        Sc, _ = self.directions(x, q, G)
+        gE = G[fr, 0]
+        H = op.tab.matrix(fn.energy_density(Jet2.variables(q), c0=op.flow.c0).h)
+        g = gE
+        if self.spacing:
+            _, gs, Hs, gL = fn.spacing_penalty(curve, x)
+            g = g + self.spacing * gs[fr]
+            H = H + self.spacing * (Hs.toarray() - 2.0 * np.outer(gL, gL))
+        K = Sc.T @ H[np.ix_(fr, fr)] @ Sc
+        lam, Q = np.linalg.eigh(0.5 * (K + K.T))
+        lam = np.maximum(np.abs(lam), self.floor * np.abs(lam).max())
+        a = -(Q @ ((Q.T @ (Sc.T @ g)) / lam)) / (self.time if time is None else time)
+        s = np.zeros(curve.ndof)
+        s[fr] = Sc @ a
+        return s, -0.5 * float(gE @ s[fr])
+
+    def slave(self, x, projection, maxiter: int = SLAVED_INITIAL_ITERATIONS, tol=1e-13):
+        """Carry x's parametrisation to the slaved one: Newton steps s(time = 1), each followed
+        by ``projection`` (area, volume), until E changes by less than ``tol`` E in a step
+        (measured on the sphere mode at 12 elements: the first three steps take E to 3e-12 of
+        its limit, the later ones contract slowly, about 4 % per step, along a soft mode).
+        Returns (x, iterations, E change of the last step / E)."""
+        fr = self.curve.free
+        c0 = self.op.flow.c0
+        E = fn.energy(self.curve, x, c0)
+        change = np.inf
+        for k in range(maxiter):
+            s, _ = self(x, time=1.0)
+            big = 0.05 * max(1.0, float(np.abs(x).max()))
+            step = float(np.abs(s).max())
+            x = x + (s if step <= big else s * (big / step))
+            x[fr] = projection(x[fr])[0]
+            E1 = fn.energy(self.curve, x, c0)
+            change, E = abs(E1 - E) / abs(E1), E1
+            if change < tol:
+                return x, k + 1, change
+        return x, maxiter, change
+
+
 # ------------------------------------------------------------------------------ normal force
 class NormalForceOperator(FlowOperator):
     """The flow driven by the NORMAL part of the bending force (ALE mesh only).
@@ -371,6 +569,16 @@ class FemModel:
         self.scene = sc
         self.c0 = sc.physics.c0
         self.volume = sc.physics.constrain_volume
+        self.slaved = pressure is not None and pressure.endswith(SLAVED_SUFFIX)
+        if self.slaved:
+            pressure = pressure[:-len(SLAVED_SUFFIX)] or None
+            if sc.discretization.mesh != "material" or force != "full":
+                raise ValueError(f"pressure {pressure or ''}{SLAVED_SUFFIX!r}: the slaved slip is "
+                                 f"the mesh motion; it needs [discretization] mesh = "
+                                 f"\"material\" and force = 'full'")
+            if not any(d in sc.physics.dissipation for d in ("membrane", "stokes")):
+                raise ValueError(f"{SLAVED_SUFFIX!r} is for local inextensibility (membrane "
+                                 f"viscosity or bulk fluid)")
         self.curve, x0, self.info = initial_curve(sc, elements)
         coarse = pressure is not None and pressure.startswith("P2/")
         self.flow = Flow(dissipation=tuple(sc.physics.dissipation), c0=self.c0,
@@ -388,7 +596,8 @@ class FemModel:
             self.op.pressure = CoarsePressureSpace(self.curve, int(pressure[3:]))
         self.resolution = {"elements": self.curve.elements, "degree": 3, "force": force,
                            "pressure_space": self.op.pressure.kind if self.op.pressure else None,
-                           "mesh": sc.discretization.mesh}
+                           "mesh": sc.discretization.mesh + (" + slaved slip" if self.slaved
+                                                              else "")}
         self.ale = sc.discretization.mesh in ("normal", "adaptive")
         self.adaptive = sc.discretization.mesh == "adaptive"
         self.mesh_weight = MESH_TANGENTIAL_WEIGHT
@@ -401,6 +610,17 @@ class FemModel:
         if x0 is not None:
             self.V_init = fn.volume(self.curve, x0)
             self.projection = Projection(self.curve, self.V_init if self.volume else None)
+        self.slip = None
+        if self.slaved:
+            self.slip = SlavedSlip(self.op, self.volume)
+            if x0 is not None:
+                e0 = fn.energy(self.curve, x0, self.c0)
+                x1, its, last = self.slip.slave(x0, self.projection)
+                self.info["slaved_initial"] = {
+                    "iterations": its, "last_energy_change": last,
+                    "max_dof_change": float(np.abs(x1 - x0).max()),
+                    "energy_change": float((fn.energy(self.curve, x1, self.c0) - e0) / EIGHT_PI)}
+                self.y0 = x1[self.curve.free]
 
     def x(self, y):
         return self.curve.full(np.asarray(y, dtype=float))
@@ -408,6 +628,8 @@ class FemModel:
     def velocity(self, y):
         x = self.x(y)
         xdot, _, W = self.op.velocity(x)
+        if self.slip is not None:
+            xdot = xdot + self.slip(x)[0]
         if self.ale:
             slip = None if self.mesh_time is None else spacing_slip(
                 self.op, x, time=self.mesh_time, target=self.mesh_target)
@@ -430,7 +652,9 @@ class FemModel:
                 "W": self.op.velocity(x)[2],
                 "area_error": fn.area(self.curve, x) / S0 - 1.0,
                 "volume_error": V / self.V_init - 1.0,
-                "reduced_volume": float(V / (4.0 * np.pi / 3.0))}
+                "reduced_volume": float(V / (4.0 * np.pi / 3.0)),
+                # the slaved slip's share of -dE/dt / 2, not in W (None without the slip)
+                "W_slip": None if self.slip is None else self.slip(x)[1]}
 
     def stationarity_residual(self, y) -> float:
         return stationarity_residual(self.curve, self.x(y), self.c0, self.volume)
