@@ -87,15 +87,19 @@ def test_default_cases_use_the_ale_mesh_and_coarse_tension_for_membrane_scenes()
         if c["kind"] == "scene" and "membrane" in c["scene"]:
             assert c["fem_mesh"] == "normal" and c["fem_pressure"] == "P2/2"
     assert any(c.get("spline_elements") == 48 for c in full)
-    assert not any(c.get("fem_elements") for c in cc.cases("default"))  # 48 FEM: too slow
+    # the default's pairs stay within its budget: at most 32 elements (oblate-l2 at 32/32)
+    assert all((c.get("fem_elements") or 24) <= 32 for c in cc.cases("default"))
 
 
 @pytest.mark.slow
 def test_oblate_l2_both_solvers():
-    """Measured (24 elements both; spline degree 5): tau_E differs by 1.1e-4, e by 1.9e-8."""
-    r = cc.run_case({"kind": "scene", "scene": "oblate-l2", "fem_elements": None})
+    """The default report's pair, oblate-l2 at 32/32 (spline degree 5), meets the targets;
+    measured: tau_E differs by 1.4e-6, e by 1.3e-9, the shapes by 8.9e-7 R0 (24/24: 1.1e-4,
+    1.9e-8, 2.2e-6 R0)."""
+    r = cc.run_case(cc._scene("oblate-l2", 32, 32))
     assert r["spline"]["status"] == r["fem"]["status"] == "finished"
-    assert r["tau_difference"] < 2e-4 and r["energy_difference"] < 3e-8
+    assert r["tau_difference"] < 1e-5 and r["energy_difference"] < 5e-9
+    assert r["max_distance"] < 5e-6
 
 
 @pytest.mark.slow

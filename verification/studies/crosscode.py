@@ -45,14 +45,13 @@ TARGETS = {"tau": 1e-4, "energy": 1e-8, "distance": 1e-4, "rates": 1e-6}
 #: the energy identity per output interval (the driver's body intervals, BODY_FLOOR)
 IDENTITY_TARGET = 1e-6
 QUICK_SCENES = ()
-#: default: (scene, spline spans, FEM elements), None = the scene's own resolution. The pairs
-#: that meet the targets need 48 FEM elements, which the default budget (about 2 min at load)
-#: does not hold: pear-l2 at 48/48 took 102 s (spline) and 477 s (FEM) on the loaded machine.
-#: The default compares oblate-l2 at its own 24/24 (measured at load: 32 s spline, 92 s FEM;
-#: it misses the tau and e targets by 1.1e-4 and 1.9e-8, each solver's discretisation error;
-#: pear-l2 at 24/24 took 48 + 110 s and misses by 4.5e-3, 4.3e-8, 1.5e-4 R0) and leaves the
-#: rest to "full"
-DEFAULT_PAIRS = (("oblate-l2", None, None),)
+#: default: (scene, spline spans, FEM elements), None = the scene's own resolution. oblate-l2
+#: meets every target from 32/32 on (measured 2026-12-21 at load ~3, spline degree 5: tau_E,
+#: e and shape differences 1.1e-4, 1.9e-8, 2.2e-6 R0 at 24/24 (misses tau and e); 1.4e-6,
+#: 1.3e-9, 8.9e-7 at 32/32 (17 s spline, 53 s FEM); 2.3e-7, 3.9e-10, 9.9e-7 at 36/36;
+#: 6.0e-9, 1.5e-11, 2.0e-7 at 48/48 (13 s, 81 s)). Pear-l2 at 24/24 misses by 4.5e-3, 4.3e-8,
+#: 1.5e-4 R0 (meets them at 48/48); the rest is left to "full"
+DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: full: these pairs too (besides every shipped scene at its own resolution), with the wall
 #: limit raised to FULL_MAX_WALL s
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
