@@ -66,7 +66,9 @@ Neither choice meets the issue's 1e-4 (tau) and 1e-8 (e) at 24 or 48 elements. T
 dropped (not in the code): an energy-descending tangential mesh slip (friction 1 and 1e-2,
 its numerical dissipation counted in W: 2e-5 of W) made the sphere + 0.2 P_2 mode's tau_E
 worse (12 elements, P2: 4.3 % and 6.6 % off instead of 1.2 %, the window's nonlinearity) and
-did not lower its locked e. Not resolved.
+did not lower its locked e (friction 1e-2 against the slip's softest stiffness, 5.5e-7 at 24
+elements without the spacing functional, relaxes in ~2e4 tau). What does meet them: the
+slaved parametrisation below.
 
 Slaved parametrisation (``pressure = "P2+slaved"``, :class:`SlavedSlip`, material mesh): the
 P2 velocity V (no spurious modes) plus a fast slip s of the parametrisation, U = V + s. The
@@ -75,7 +77,7 @@ flow, so the flow only needs its parametrisation carried, fast, to where the dis
 stationary under it. s = Sc a: Sc spans the 2N discrete reparametrisations (Hermite
 interpolants of alpha x_u, :func:`reparametrisation_directions`: node positions AND tangent
 lengths) plus two compensations (M^-1 dS/dx and a rigid z shift; with the volume M^-1 dV/dx)
-that make dS/dx . s = 0 and int s_z dS = 0 exact; a is a Newton step per SLAVED_TIME on
+that make dS/dx . s = 0 and d(int z dS)/dx . s = 0 exact; a is a Newton step per SLAVED_TIME on
 E + P_s along Sc (its Hessian there, made positive definite). Derivation notes, measured:
 
 * the unlock condition: at V = 0, s = 0 the gradient is orthogonal to ker L^T (P2 motions)
@@ -96,7 +98,15 @@ E + P_s along Sc (its Hessian there, made positive definite). Derivation notes, 
 * energy: dE/dt = -2 W - 2 W_slip, W_slip = -(1/2) dE/dx . s (:meth:`FemModel.observe`
   reports it; the driver integrates W only). The initial state is slaved first
   (:meth:`SlavedSlip.slave`: 25 Newton steps at 12 elements, 2 at 24, e down by 1.4e-6 and
-  8.8e-8 on the sphere mode), which removes the initial slip transient.
+  8.8e-8 on the sphere mode), which removes the initial slip transient;
+* what the slip costs: its directions are not exactly shape preserving (the normal velocity of
+  one direction over its speed, unit sphere: node values 0.022, node slopes 0.075 at 16
+  elements, first order in h), so under the quenched force the slaving also moves the shape
+  at the mesh scale, fast. The initial slaving changed the shape by 4.4e-5 R0 and e by -1.0e-5
+  (pear-membrane, 24 elements), 5.6e-5 R0 and -1.7e-5 (pear-membrane-free), and on the
+  singular oblate-membrane start 4.3e-3 R0 and -3.5e-3 (not converged in 30 steps);
+* the centroid: the slip keeps int z dS (not int s_z dS, the flow's translation column: a
+  rigid shift cancelling the tangential slip's int s_z dS drifted pear-membrane-free by 8 R0/s).
 
 Measured (sphere + 0.2 P_2, membrane, volume free, to 0.06 s with outputs every 1e-3 s; the
 spline on this scene: tau_E = 5.616944e-2 tau at 24 spans, 5.616941e-2 at 48, e_inf 1 +
@@ -112,7 +122,13 @@ on each solver's discretisation), identity per body interval 1.1e-5 (slip share 
 92 s; 48 elements: tau_E = 1.223095e-2 s (4.0e-6), e_inf 1.38744043313 (the statics at 48:
 1.38744043313), final e 1.38744048945 (within the spline's printed 1.38744049), identity per
 body interval 1.2e-6 with W alone, 1.1e-7 with the slip's share added (<= 1.2e-6 per
-interval), 355 s (ALE P2/2: 214 s, tau_E 2.9e-3 long).
+interval), 355 s (ALE P2/2: 214 s, tau_E 2.9e-3 long). Through
+verification.studies.crosscode.run_case at 24/24 (spline spans / FEM elements):
+pear-membrane-free tau_E 1.04e-4 apart (the spline's own 24/48: 2.4e-5; ALE P2/2 48 %), e
+5.5e-9, shapes 5.7e-5 R0 (the initial slaving's), FEM 135 s; oblate-membrane tau_E 5.9e-5, e
+6.1e-11 (material P2: 4.9e-6, ALE P2/2: 4.5e-8), shapes 4.3e-3 R0 at t = 0 (the initial
+slaving), 3.9e-4 at 2.5e-3 s, 8.1e-5 at 7.5e-3 s, then below; FEM 251 s, identity per body
+interval 6.7e-5 (the slip's energy in the cap pop-out).
 
 oblate-membrane (v = 0.7 discocyte, volume released, membrane viscosity alone) starts singular
 in the continuum: the meridian is horizontal (z' = 0) on a circle r = 0.775 away from the
@@ -429,9 +445,9 @@ class SlavedSlip:
 
     s = Sc a, Sc (nfree, 2N) the reparametrisation directions (:func:`reparametrisation_
     directions`) plus small compensations (the L2 representatives M^-1 dS/dx, M^-1 dV/dx and,
-    with the translation constraint, a rigid z shift) combined so that dS/dx . s = 0 (dV/dx . s
-    = 0, int s_z dS = 0) exactly; a minimises (time/2) a^T K a + dF/dx . Sc a, F = E +
-    ``spacing`` P_s, K the Hessian of F on Sc made positive definite (:data:`SLAVED_FLOOR`):
+    with the translation constraint, a rigid z shift) combined so that dS/dx . s = 0 (and
+    dV/dx . s = 0, d(int z dS)/dx . s = 0) exactly; a minimises (time/2) a^T K a +
+    dF/dx . Sc a, F = E + ``spacing`` P_s, K the Hessian of F on Sc made positive definite (:data:`SLAVED_FLOOR`):
     a Newton step per ``time`` (reduced). Then dE/dt = -2 W - 2 W_slip with W_slip =
     -(1/2) dE/dx . s (what the driver's identity leaves out; :meth:`FemModel.observe`)."""
 
@@ -457,10 +473,10 @@ class SlavedSlip:
         C = [G[fr, 1]] + ([G[fr, 2]] if self.volume else [])
         comp = [np.linalg.solve(M, c) for c in C]
         if op.flow.translation:
-            r, dr, dz = q[0], q[1], q[4]
-            T = np.zeros((6,) + r.shape)
-            T[3] = 2.0 * np.pi * r * np.sqrt(dr * dr + dz * dz)
-            C.append(op.tab.vector(T)[fr])
+            # the rate of the centroid int z dS, not int s_z dS (the flow's translation
+            # column): a tangential slip has int s_z dS != 0 and a rigid shift cancelling it
+            # drifted the pear 8 R0/s (pear-membrane-free, 24 elements)
+            C.append(op.tab.vector(fn.zmoment_density(fn.Jet1.variables(q)).g)[fr])
             comp.append(self.ez[fr])
         C = np.array(C).T
         Sf = np.hstack([S, np.array(comp).T])

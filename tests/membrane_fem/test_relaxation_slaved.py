@@ -65,15 +65,17 @@ def test_reparametrisation_directions_move_along_the_curve():
 
 
 def test_slip_keeps_area_and_centroid_and_reports_its_energy_rate():
-    m = _model()
+    m = _model(amp=0.2)
     x = m.x(m.y0)
     s, W_slip = m.slip(x)
     G = keep_gradients(m.op, x)
     fr = m.curve.free
-    L, names = m.op.constraints(x)
+    Z = fn.assemble_gradient(m.curve, fn.jet1(m.curve, x, "zmoment").g)
     scale = np.abs(s).max()
     assert abs(G[fr, 1] @ s[fr]) < 1e-10 * scale * np.abs(G[fr, 1]).sum()
-    assert abs(L[fr, names.index("translation")] @ s[fr]) < 1e-10 * scale * np.abs(L).sum()
+    # the centroid int z dS is kept (not int s_z dS: a rigid shift cancelling that drifted the
+    # pear-membrane-free run by 8 R0/s)
+    assert abs(Z[fr] @ s[fr]) < 1e-10 * scale * np.abs(Z).sum()
     assert W_slip == pytest.approx(-0.5 * G[fr, 0] @ s[fr], rel=1e-12)
     # dE/dt of the DOF motion is -2 (W + W_slip)
     ydot, W = m.velocity(m.y0)
