@@ -81,11 +81,14 @@ def test_a_skipped_pair_is_a_failed_claim_not_a_crash(tmp_path):
     assert out["tables"][-1]["rows"][0][0] == "pear-stokes"
 
 
-def test_default_cases_use_the_ale_mesh_and_coarse_tension_for_membrane_scenes():
+def test_membrane_scenes_use_the_slaved_parametrisation_stomatocytes_the_ale_mesh():
     full = cc.cases("full")
     for c in full:
         if c["kind"] == "scene" and "membrane" in c["scene"]:
-            assert c["fem_mesh"] == "normal" and c["fem_pressure"] == "P2/2"
+            if c["scene"].startswith("stomatocyte"):
+                assert c["fem_mesh"] == "normal" and c["fem_pressure"] == "P2/2"
+            else:
+                assert c["fem_mesh"] == "material" and c["fem_pressure"] == "P2+slaved"
     assert any(c.get("spline_elements") == 48 for c in full)
     # the default's pairs stay within its budget: at most 32 elements (oblate-l2 at 32/32)
     assert all((c.get("fem_elements") or 24) <= 32 for c in cc.cases("default"))

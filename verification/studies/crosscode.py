@@ -70,15 +70,21 @@ def _shipped():
 
 
 def fem_settings(name: str) -> dict:
-    """The FEM's mesh motion and tension space for a shipped scene: under local
-    inextensibility (membrane viscosity or bulk fluid) the ALE mesh and the coarse P2/2
-    tension (membrane_fem.relaxation: the P2 tension on the velocity's elements locks the node
-    distribution and stalls the flow); otherwise the scene's own (material mesh)."""
+    """The FEM's mesh motion and tension space for a shipped scene. Under local inextensibility
+    (membrane viscosity or bulk fluid): the material mesh with the P2 tension and the slaved
+    parametrisation ("P2+slaved", membrane_fem.relaxation: the P2 tension alone locks the node
+    distribution and stalls the flow, the coarse P2/2 leaves a slow spurious tail). Measured at
+    24/24 (spline spans / FEM elements): pear-membrane-free tau 1.04e-4, e 5.5e-9, shapes
+    5.7e-5 R0 (ALE P2/2: tau 48 % off); pear-membrane at 48 elements tau 4.0e-6 from the
+    spline's 48 spans. The stomatocyte scenes (necks, adapted meshes) were not run with it and
+    keep the ALE mesh with P2/2. Otherwise the scene's own (material mesh)."""
     from vesicle_common.scenes import load
 
     d = load(name).physics.dissipation
     if "membrane" in d or "stokes" in d:
-        return {"fem_mesh": "normal", "fem_pressure": "P2/2"}
+        if name.startswith("stomatocyte"):
+            return {"fem_mesh": "normal", "fem_pressure": "P2/2"}
+        return {"fem_mesh": "material", "fem_pressure": "P2+slaved"}
     return {"fem_mesh": None, "fem_pressure": None}
 
 
