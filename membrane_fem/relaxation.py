@@ -110,12 +110,16 @@ E + P_s along Sc (its Hessian there, made positive definite). Derivation notes, 
 
 Measured (sphere + 0.2 P_2, membrane, volume free, to 0.06 s with outputs every 1e-3 s; the
 spline on this scene: tau_E = 5.616944e-2 tau at 24 spans, 5.616941e-2 at 48, e_inf 1 +
-5.2e-9 and 1 + 7e-11; the 5.61978e-2 above came from other output settings): 12 elements tau_E
-= 5.616979e-2 (6.7e-6 from the spline's 48), e_inf 1 + 6.9e-12 (the discrete sphere's
-own error: unlocked), 21 s; 24 elements 5.616947e-2 (1.1e-6), e_inf 1 + 1.9e-12, 56 s;
-SLAVED_TIME 1e-4 instead of 1e-3 changes tau_E by 4e-7. Energy identity per body interval
-5.0e-6 at 12 elements (the slip's share of the dissipation <= 2.6e-6 per interval; 1.8e-6 with
-SLAVED_TIME 1e-4). pear-membrane, 24 elements: tau_E = 1.223086e-2 s (1.1e-5 from the spline's
+5.2e-9 and 1 + 7e-11): 12 elements tau_E = 5.616979e-2 (6.7e-6 from the spline's 48), e_inf
+1 + 6.9e-12 (the discrete sphere's own error: unlocked; P2 alone 1 + 1.8e-6), 21 s (P2 alone
+4.3 s); 24 elements 5.616947e-2 (1.1e-6), e_inf 1 + 1.9e-12, 56 s; SLAVED_TIME 1e-4 instead
+of 1e-3 changes tau_E by 4e-7. With outputs every 5e-4 s (the setting of the 5.61978e-2
+above: the spline at 24 spans gives 5.619783e-2 there; the fitted tau_E moves by 5e-4 with the
+sampling of the nonlinear window): 12 elements 5.619817e-2 (6.6e-6), 24 elements 5.619786e-2
+(1.0e-6), identity per body interval 3.1e-7 at 24. Energy identity per body interval at 12
+elements 5.0e-6 (outputs every 1e-3 s; the slip's share of the dissipation <= 2.6e-6 per
+interval, 2.1e-6 of the total; 1.8e-6 with SLAVED_TIME 1e-4): the driver integrates W, not
+W_slip. pear-membrane, 24 elements: tau_E = 1.223086e-2 s (1.1e-5 from the spline's
 48 spans), e_inf 1.38744045708 (the FEM statics' prolate at v = 0.8, 24 elements:
 1.38744045708), final e 1.38744051339 (2.3e-8 above the spline's 1.38744049, the stopping rule
 on each solver's discretisation), identity per body interval 1.1e-5 (slip share <= 7.7e-7),
