@@ -132,7 +132,14 @@ pear-membrane-free tau_E 1.04e-4 apart (the spline's own 24/48: 2.4e-5; ALE P2/2
 5.5e-9, shapes 5.7e-5 R0 (the initial slaving's), FEM 135 s; oblate-membrane tau_E 5.9e-5, e
 6.1e-11 (material P2: 4.9e-6, ALE P2/2: 4.5e-8), shapes 4.3e-3 R0 at t = 0 (the initial
 slaving), 3.9e-4 at 2.5e-3 s, 8.1e-5 at 7.5e-3 s, then below; FEM 251 s, identity per body
-interval 6.7e-5 (the slip's energy in the cap pop-out).
+interval 6.7e-5 (the slip's energy in the cap pop-out). pear-membrane-stokes (membrane
+viscosity and bulk fluid): the FEM's tau_E = 1.75231e-2 s at 16 elements, 1.75239e-2 at 24
+(4.6e-5 apart), e 1.38744086 and 1.38744068 (its statics' minimiser at 24: 1.38744046), 220 s
+and 262 s, identity per body interval 2.4e-4 and 1.3e-5; the spline at 16 and 24 spans
+(degree 4): 1.98279e-2 and 1.76033e-2 s, e 1.38744895 and 1.38744115, so the pair differs by
+11.6 % and 4.5e-3 in tau_E, 8.1e-6 and 4.7e-7 in e (shapes 3.3e-4 and 6.8e-5 R0); the spline
+at 48 spans (115 s): 1.752404e-2 s, e 1.38744066179, against which the FEM at 24 is 8.9e-6 in
+tau_E and 2.0e-8 in e (16 elements: 5.3e-5): the spline is the unconverged one at 16 and 24.
 
 oblate-membrane (v = 0.7 discocyte, volume released, membrane viscosity alone) starts singular
 in the continuum: the meridian is horizontal (z' = 0) on a circle r = 0.775 away from the
