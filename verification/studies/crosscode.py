@@ -75,9 +75,13 @@ def fem_settings(name: str) -> dict:
     parametrisation ("P2+slaved", membrane_fem.relaxation: the P2 tension alone locks the node
     distribution and stalls the flow, the coarse P2/2 leaves a slow spurious tail). Measured at
     24/24 (spline spans / FEM elements): pear-membrane-free tau 1.04e-4, e 5.5e-9, shapes
-    5.7e-5 R0 (ALE P2/2: tau 48 % off); pear-membrane at 48 elements tau 4.0e-6 from the
-    spline's 48 spans. The stomatocyte scenes (necks, adapted meshes) were not run with it and
-    keep the ALE mesh with P2/2. Otherwise the scene's own (material mesh)."""
+    5.7e-5 R0 (ALE P2/2: tau 48 % off); oblate-membrane tau 5.9e-5, e 6.1e-11, shapes 4.3e-3
+    R0 at t = 0 (its singular start: the initial slaving moves the shape) and 8.1e-5 from
+    7.5e-3 s on; pear-membrane at 48 elements tau 4.0e-6 from the spline's 48 spans;
+    pear-membrane-stokes at 24 elements 8.9e-6 in tau and 2.0e-8 in e from the spline's 48
+    spans (the spline's own 24 is 4.5e-3 off). The stomatocyte scenes (necks, adapted meshes)
+    were not run with it and keep the ALE mesh with P2/2. Otherwise the scene's own (material
+    mesh)."""
     from vesicle_common.scenes import load
 
     d = load(name).physics.dissipation
