@@ -140,6 +140,9 @@ and 262 s, identity per body interval 2.4e-4 and 1.3e-5; the spline at 16 and 24
 11.6 % and 4.5e-3 in tau_E, 8.1e-6 and 4.7e-7 in e (shapes 3.3e-4 and 6.8e-5 R0); the spline
 at 48 spans (115 s): 1.752404e-2 s, e 1.38744066179, against which the FEM at 24 is 8.9e-6 in
 tau_E and 2.0e-8 in e (16 elements: 5.3e-5): the spline is the unconverged one at 16 and 24.
+The FEM at 48 elements: tau_E = 1.752402e-2 s (1.2e-6 from the spline's 48), e
+1.38744065785 (3.9e-9), e_inf 1.38744043312 (the statics at 48), identity per body interval
+8.8e-7 (2.7e-8 with the slip's share), 641 s.
 
 oblate-membrane (v = 0.7 discocyte, volume released, membrane viscosity alone) starts singular
 in the continuum: the meridian is horizontal (z' = 0) on a circle r = 0.775 away from the

@@ -79,7 +79,7 @@ def fem_settings(name: str) -> dict:
     R0 at t = 0 (its singular start: the initial slaving moves the shape) and 8.1e-5 from
     7.5e-3 s on; pear-membrane at 48 elements tau 4.0e-6 from the spline's 48 spans;
     pear-membrane-stokes at 24 elements 8.9e-6 in tau and 2.0e-8 in e from the spline's 48
-    spans (the spline's own 24 is 4.5e-3 off). The stomatocyte scenes (necks, adapted meshes)
+    spans (the spline's own 24 is 4.5e-3 off), at 48 elements 1.2e-6 and 3.9e-9. The stomatocyte scenes (necks, adapted meshes)
     were not run with it and keep the ALE mesh with P2/2. Otherwise the scene's own (material
     mesh)."""
     from vesicle_common.scenes import load
