@@ -4,8 +4,9 @@ Scene cases: a shipped scene (``vesicle_common/scene_files``) relaxed by
 ``spline_ref.relaxation.run`` and ``membrane_fem.relaxation.run`` (the scene's own resolution,
 or ``spline_elements`` spans of the scene's degree and ``fem_elements`` Hermite elements), each
 writing its trajectory to a temporary directory. Under local inextensibility the FEM runs with
-the ALE mesh and the coarse P2/2 tension (:func:`fem_settings`; the P2 tension on the
-velocity's own elements locks the node distribution, membrane_fem.relaxation). Levels: "quick"
+the P2 tension and the slaved parametrisation ("P2+slaved", :func:`fem_settings`; the P2 tension
+alone locks the node distribution, membrane_fem.relaxation), the stomatocytes still with the ALE
+mesh and the coarse P2/2 tension. Levels: "quick"
 the rates only; "default" the rates and :data:`DEFAULT_PAIRS` (pairs that meet the targets at
 about a minute per solver); "full" also every shipped scene at its own resolution and
 :data:`FULL_PAIRS`. A scene the FEM cannot run (ValueError, e.g. stokes without
@@ -399,19 +400,20 @@ def summarise(results: list[dict], out: Path) -> dict:
                         "caption": "Symmetric Hausdorff distance between the spline and FEM "
                                    "meridians at matched output times (R0 units)"})
     md = ("FEM: cubic Hermite elements (the scene's degree is the spline's and is ignored). "
-          "Under local inextensibility the FEM runs on the ALE mesh (energy-neutral slip: the "
-          "identity holds to < 1e-8 per interval) with the P2/2 tension: the P2 tension on the "
-          "velocity's own elements locks the node distribution and the membrane flows stall; "
-          "P2/2 (and P1) finish but keep slowly relaxing spurious tangential modes that bias "
-          "the fitted tau_E and the final e (membrane_fem.relaxation: measured, the FEM's e(t) "
-          "carries a drifting offset of 7e-7..3e-7 inside the fit window at 24 elements, while "
-          "the spline's pear-membrane agrees with itself to 7e-8 in tau_E at 48 spans, material "
-          "or adaptive mesh). oblate-membrane starts singular (the dimple cap slides along the "
-          "axis at no membrane dissipation) and the cap pops out within 3e-5 s; the driver's "
-          "collapse rule now asks the geometry (no neck or radius of curvature below 0.1 R0) and "
-          "both solvers go through. The "
-          "pairs that meet the targets need 48 FEM elements (pear-l2 at 48/48: all three "
-          "targets met) and are compared at --full. Differences at 24/24 are each solver's "
+          "Under local inextensibility the FEM runs with the P2 tension (the exact divergence "
+          "space of the C1 cubic velocity: no spurious tangential modes) and a fast slip of its "
+          "parametrisation toward the discrete energy's minimum over reparametrisations "
+          "(\"P2+slaved\", membrane_fem.relaxation): the P2 tension alone locks the node "
+          "distribution and the membrane flows stall above the discrete minimiser; the coarse "
+          "P2/2 finishes but keeps slowly relaxing spurious tangential modes (pear-membrane-free "
+          "at 24/24: tau_E 48 % off with P2/2, 1.0e-4 with P2+slaved). The slip's share of dE/dt "
+          "is not in W, so the FEM's identity per interval reads up to ~1e-5 there. The "
+          "stomatocyte scenes keep the ALE mesh with P2/2. oblate-membrane starts singular (the "
+          "dimple cap slides along the axis at no membrane dissipation) and the cap pops out "
+          "within 3e-5 s; the driver's collapse rule asks the geometry (no neck or radius of "
+          "curvature below 0.1 R0) and both solvers go through. The default pair, oblate-l2 at "
+          "32/32, meets every target; the other pairs that do need 48 elements and are "
+          "compared at --full. Differences at a scene's own resolution are each solver's "
           "discretisation error and the energy_tol stopping rule (e is still ~1e-8 above its "
           "limit when a run stops).")
     return {"figures": figures, "tables": tables, "claims": claims, "markdown": md}
