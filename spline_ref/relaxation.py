@@ -61,10 +61,11 @@ def initial_curve(scene: Scene):
     if ini.shape == "equilibrium":
         from .statics import equilibrium
 
-        # polished: the equilibrium of the spline space, not of the penalised problem (24 spans
-        # put the penalised stomatocyte at c0 = 0.2 1.2e-3 above it; spline_ref.statics)
+        # polished where it pays: the equilibrium of the spline space, not of the penalised
+        # problem (24 spans put the penalised stomatocyte at c0 = 0.2 1.2e-3 above it; resolved
+        # shapes keep their smoother penalised parametrisation; spline_ref.statics)
         res = equilibrium(ini.reduced_volume, ini.c0, ini.branch, dis.elements, dis.degree,
-                          polish=True)
+                          polish="auto")
         info = {"equilibrium": res.to_dict()}
         if not res.converged:
             return res.basis, None, {**info, "error": f"initial equilibrium ({ini.branch}, "

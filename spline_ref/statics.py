@@ -22,8 +22,13 @@ and 1.02e-4 above at c0 = 0 (graded), because the penalty fixes a parametrisatio
 24 spans cannot resolve the neck. ``polish=True`` (Newton method only) therefore ends with a
 continuation of the weight down to :data:`PENALTY_FLOOR` (factors of :data:`PENALTY_STEP`, each
 Newton started from the last solution; it stops at the first level that does not converge and
-keeps the last one that did). The relaxations start from polished shapes
-(:func:`spline_ref.relaxation.initial_curve`). It is not the default: it lowers the error at
+keeps the last one that did). ``polish="auto"`` keeps the polished shape only where it lowers e
+by more than :data:`POLISH_GAIN` relative, and otherwise the penalised one, whose
+parametrisation is smoother: on the prolate v = 0.8 the polish lowers e by 9.7e-8 (12 spans) and
+1.6e-11 (24) but changes the local fields (at 24 spans the tension field's error falls while
+the traction balance's away from the poles rises to 1.9e-2; the 12-to-24 convergence that
+tests/vesicle_common/test_spline_fields.py checks is lost). The relaxations start from ``polish="auto"`` shapes
+(:func:`spline_ref.relaxation.initial_curve`). Polishing is not the default: it lowers the error at
 every resolution but spoils the a-priori order the convergence studies check (prolate v = 0.8,
 degree 3, 16/24/32 spans: e errors 1.82e-5, 3.21e-6, 9.75e-7, order 4.3, polished 5.13e-6,
 1.40e-6, 6.20e-7, order ~3). Measured (errors of e against the reference solver,
@@ -63,6 +68,9 @@ DEFAULT_PENALTY = 1e-2
 #: the Newton method continues the weight down to this (module docstring)
 PENALTY_FLOOR = 1e-6
 PENALTY_STEP = 10.0
+#: polish = "auto" keeps the polished shape only if it lowers e by more than this (relative): the
+#: penalised shape is then within it of the spline space's equilibrium in e
+POLISH_GAIN = 1e-6
 S0 = 4.0 * np.pi
 #: c0 = 0 branch ends from the reference solver's phase diagram (issue 3): the stomatocyte fold
 #: and the reduced volume where the oblate's poles touch
@@ -509,8 +517,15 @@ def _equilibrium(reduced_volume, c0, branch, elements, degree, method, penalty, 
     if method == "newton":
         x, info = _solve_branch(solver, branch, v)
         if polish and info.converged and v < 1.0:
-            x, info, reached = _relax_penalty(solver, branch, x, info, v)
-            solver.penalty_reached = reached
+            k0, A0 = solver.penalty, solver.A
+            xp, info_p, reached = _relax_penalty(solver, branch, x, info, v)
+            e_pen = solver.E.value(Geometry(basis, solver.T @ x))
+            e_pol = solver.E.value(Geometry(basis, solver.T @ xp))
+            if polish != "auto" or e_pol < e_pen - POLISH_GAIN * abs(e_pen):
+                x, info = xp, info_p
+                solver.penalty_reached = reached
+            else:  # "auto" and the polish gains nothing: keep the penalised parametrisation
+                solver.penalty, solver.A = k0, A0
     else:
         from .augmented_lagrangian import solve as al_solve
 
