@@ -20,10 +20,11 @@ is the number, and its own |e(t*) - e_ref| / |e_ref| is checked. Goal: < 60 s.
 ``--ref-rtol``, atol 1e-3 rtol, energy_tol 1e-10), i.e. the error without the spatial part.
 ``--t-star`` with ``--e-ref``: reuse the values of an earlier probe or reference run.
 
-Measured (2026-12-21, at load ~3 from other jobs): assembly at 64 elements 16-20 ms (degree 5,
-A + C), 26-28 ms (D_st); the probe reaches 1e-6 of the exact energy at t* = 0.75 s (its own stop
-at 1.05 s, 3.2e-7 above it); the timed run 54 s wall, 41 s CPU, 195 steps, 4193 f evaluations,
-error 6.7e-7, energy identity 9.3e-10. Before the relaxations started from polished equilibria
+Measured (2026-12-21, a7b6ba6, load ~1.5-2.5): assembly at 64 elements 12.5 ms (degree 4) and
+15.4 ms (degree 5) for A + C, 13.3 and 16.6 ms for D_st; the probe reaches 1e-6 of the exact
+energy at t* = 0.75 s (its own stop at 1.05 s, 3.2e-7 above it); the timed run 40.8 s wall,
+40.7 s CPU, 195 steps, 4193 f evaluations, error 6.7e-7, energy identity 9.3e-10 (at load ~3:
+54 s wall, 41 s CPU). Before the relaxations started from polished equilibria
 (spline_ref.statics, polish) the scene's initial c0 = 0.2 stomatocyte was 1.2e-3 too high in
 energy; it took ~20 s of simulated time to relax and stalled 1.3e-6 above the exact energy.
 
