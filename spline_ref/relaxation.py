@@ -61,9 +61,9 @@ def initial_curve(scene: Scene):
     if ini.shape == "equilibrium":
         from .statics import equilibrium
 
-        # polished where it pays: the equilibrium of the spline space, not of the penalised
-        # problem (24 spans put the penalised stomatocyte at c0 = 0.2 1.2e-3 above it; resolved
-        # shapes keep their smoother penalised parametrisation; spline_ref.statics)
+        # polished where it pays (e lower by > 1e-5): the equilibrium of the spline space, not of
+        # the penalised problem (24 spans put the penalised stomatocyte at c0 = 0.2 1.2e-3 above
+        # it; resolved shapes keep their smoother penalised parametrisation; spline_ref.statics)
         res = equilibrium(ini.reduced_volume, ini.c0, ini.branch, dis.elements, dis.degree,
                           polish="auto")
         info = {"equilibrium": res.to_dict()}

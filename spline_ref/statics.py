@@ -23,7 +23,7 @@ and 1.02e-4 above at c0 = 0 (graded), because the penalty fixes a parametrisatio
 continuation of the weight down to :data:`PENALTY_FLOOR` (factors of :data:`PENALTY_STEP`, each
 Newton started from the last solution; it stops at the first level that does not converge and
 keeps the last one that did). ``polish="auto"`` keeps the polished shape only where it lowers e
-by more than :data:`POLISH_GAIN` relative, and otherwise the penalised one, whose
+by more than :data:`POLISH_GAIN` (1e-5) relative, and otherwise the penalised one, whose
 parametrisation is smoother: on the prolate v = 0.8 the polish lowers e by 9.7e-8 (12 spans) and
 1.6e-11 (24) but changes the local fields (at 24 spans the tension field's error falls while
 the traction balance's away from the poles rises to 1.9e-2; the 12-to-24 convergence that
@@ -69,8 +69,13 @@ DEFAULT_PENALTY = 1e-2
 PENALTY_FLOOR = 1e-6
 PENALTY_STEP = 10.0
 #: polish = "auto" keeps the polished shape only if it lowers e by more than this (relative): the
-#: penalised shape is then within it of the spline space's equilibrium in e
-POLISH_GAIN = 1e-6
+#: penalised shape is then within it of the spline space's equilibrium in e. Measured gains: the
+#: stomatocyte v = 0.55 at 24 spans 1.2e-3 (c0 = 0.2) and 1.0e-4 (c0 = 0), the pear (0.8, 3) at
+#: 16 spans 3.7e-4 (polished); the same pear at 24 spans 3.6e-6 and the prolate v = 0.8 at 12
+#: spans 9.7e-8 (kept penalised). At 1e-6 the 24-span pear was polished and pear-l2-free's
+#: energy identity over its body intervals rose from 7.6e-7 to 1.28e-6, above the 1e-6 the
+#: relaxations are held to (tests/spline_ref/test_relaxation.py); not investigated further
+POLISH_GAIN = 1e-5
 S0 = 4.0 * np.pi
 #: c0 = 0 branch ends from the reference solver's phase diagram (issue 3): the stomatocyte fold
 #: and the reduced volume where the oblate's poles touch
