@@ -27,8 +27,8 @@ by more than :data:`POLISH_GAIN` (1e-5) relative, and otherwise the penalised on
 parametrisation is smoother: on the prolate v = 0.8 the polish lowers e by 9.7e-8 (12 spans) and
 1.6e-11 (24) but changes the local fields (at 24 spans the tension field's error falls while
 the traction balance's away from the poles rises to 1.9e-2; the 12-to-24 convergence that
-tests/vesicle_common/test_spline_fields.py checks is lost). The relaxations start from ``polish="auto"`` shapes
-(:func:`spline_ref.relaxation.initial_curve`). Polishing is not the default: it lowers the error at
+tests/vesicle_common/test_spline_fields.py checks is lost). The relaxations start from
+``polish="auto"`` shapes (:func:`spline_ref.relaxation.initial_curve`). Polishing is not the default: it lowers the error at
 every resolution but spoils the a-priori order the convergence studies check (prolate v = 0.8,
 degree 3, 16/24/32 spans: e errors 1.82e-5, 3.21e-6, 9.75e-7, order 4.3, polished 5.13e-6,
 1.40e-6, 6.20e-7, order ~3). Measured (errors of e against the reference solver,
@@ -486,7 +486,8 @@ def equilibrium(reduced_volume, c0=0.0, branch="prolate", elements=None, degree=
 
 def _relax_penalty(solver: Solver, branch, x, info, v):
     """Continue the penalty weight down to PENALTY_FLOOR from a converged (x, info); returns
-    the last converged (x, info) and its weight (module docstring)."""
+    the last converged (x, info), with ``solver.penalty`` left at its weight (module
+    docstring)."""
     k = solver.penalty
     while k / PENALTY_STEP >= PENALTY_FLOOR * (1.0 - 1e-9):
         solver.penalty = k / PENALTY_STEP
@@ -497,7 +498,7 @@ def _relax_penalty(solver: Solver, branch, x, info, v):
             break
         x, info, k = xn, info_n, solver.penalty
     solver.penalty = k
-    return x, info, k
+    return x, info
 
 
 def _equilibrium(reduced_volume, c0, branch, elements, degree, method, penalty, tol, nquad,
@@ -522,15 +523,13 @@ def _equilibrium(reduced_volume, c0, branch, elements, degree, method, penalty, 
     if method == "newton":
         x, info = _solve_branch(solver, branch, v)
         if polish and info.converged and v < 1.0:
-            k0, A0 = solver.penalty, solver.A
-            xp, info_p, reached = _relax_penalty(solver, branch, x, info, v)
-            e_pen = solver.E.value(Geometry(basis, solver.T @ x))
-            e_pol = solver.E.value(Geometry(basis, solver.T @ xp))
-            if polish != "auto" or e_pol < e_pen - POLISH_GAIN * abs(e_pen):
-                x, info = xp, info_p
-                solver.penalty_reached = reached
-            else:  # "auto" and the polish gains nothing: keep the penalised parametrisation
-                solver.penalty, solver.A = k0, A0
+            k0 = solver.penalty
+            xp, info_p = _relax_penalty(solver, branch, x, info, v)
+            if polish == "auto":  # keep the polish only where it pays (POLISH_GAIN)
+                e_pen, e_pol = (solver.E.value(Geometry(basis, solver.T @ y)) for y in (x, xp))
+                if e_pol >= e_pen - POLISH_GAIN * abs(e_pen):
+                    xp, info_p, solver.penalty = x, info, k0
+            x, info = xp, info_p
     else:
         from .augmented_lagrangian import solve as al_solve
 
@@ -561,5 +560,5 @@ def _result(solver, branch, v, P, info, seconds, method):
         elements=basis.elements, degree=basis.degree, seconds=seconds, converged=converged,
         iterations=solver.iterations, kkt_residual=float(info.residual), method=method,
         message=msg, detected_branch=detected, min_reduced_eigenvalue=ev_min, P=P, basis=basis,
-        penalty=float(getattr(solver, "penalty_reached", solver.penalty)),
+        penalty=float(solver.penalty),
     )
