@@ -656,10 +656,18 @@ class FemModel:
         return self.curve.full(np.asarray(y, dtype=float))
 
     def velocity(self, y):
+        return self.velocity_slip(y)[:2]
+
+    def velocity_slip(self, y):
+        """(ydot, W, W_slip): the DOF velocity, the physical dissipation potential and the
+        slaved slip's share of -dE/dt / 2 (None without the slip; the driver integrates it
+        as a second quadrature, :mod:`vesicle_common.driver`)."""
         x = self.x(y)
         xdot, _, W = self.op.velocity(x)
+        W_slip = None
         if self.slip is not None:
-            xdot = xdot + self.slip(x)[0]
+            s, W_slip = self.slip(x)
+            xdot = xdot + s
         if self.ale:
             slip = None if self.mesh_time is None else spacing_slip(
                 self.op, x, time=self.mesh_time, target=self.mesh_target)
@@ -670,7 +678,7 @@ class FemModel:
                 rates[0] = -2.0 * W
             xdot = mesh_velocity(self.op, x, xdot, self.mesh_weight, keep=G, slip=slip,
                                  rates=rates, material=self.adaptive)
-        return xdot[self.curve.free], W
+        return xdot[self.curve.free], W, W_slip
 
     def project(self, y):
         return self.projection(y)

@@ -33,6 +33,10 @@ and optionally (looked up with getattr; a model without them still runs):
                                of arrays and numbers). Without it the model is taken to be
                                stateless: rebuilt from the scene it must give the same y0 (checked
                                bit for bit on resume)
+``velocity_slip(y) -> (ydot,   for a model whose ``observe`` reports a non-None ``W_slip`` (the
+W, W_slip)``                   FEM's slaved parametrisation: dE/dt = -2 W - 2 W_slip): the flow
+                               with the slip's share of -dE/dt / 2. Without it the driver takes
+                               W_slip from ``observe`` at every evaluation (correct, slower)
 =============================  =================================================================
 
 Units. Lengths are reduced by R0 (the initial shape has area 4 pi), energies by kappa, time by
@@ -41,7 +45,14 @@ reported as e = E / (8 pi kappa), times in seconds (``*_s``) and reduced (``*_re
 
 The integrated state is (y, Q) with Q' = 2 W: Q is the dissipated energy, integrated by the same
 method at the same tolerance, so the energy identity E(t) + Q(t) = E(0) is measured at the
-integrator's accuracy. The projection runs after every accepted step.
+integrator's accuracy. The projection runs after every accepted step. A model whose ``observe``
+reports a non-None ``W_slip`` at y0 (a fast slip of the parametrisation that lowers E besides the
+physical dissipation) is integrated as (y, Q, Q_slip), Q_slip' = 2 W_slip by the same rule: the
+identity then reads E(t) + Q(t) + Q_slip(t) = E(0) (the one reported as
+``energy_identity_error*``); the slip's dissipated energy (``slip_dissipation``) and the identity
+with W alone (``energy_identity_error*_without_slip``) are reported besides, and the trajectory
+carries ``W_slip`` and ``dissipated_slip``. Without W_slip the state, outputs and summary are
+those of (y, Q) alone.
 
 Stopping: ``until`` seconds, or "equilibrium": the relative change of e over one output interval
 falls below ``energy_tol``; a run so stopped whose shape is not stationary
@@ -312,19 +323,22 @@ class _Progress:
 
 # ------------------------------------------------------------------------------ run
 class _Projection:
-    """The integrators' projection hook on the augmented state (y, Q); records the drift."""
+    """The integrators' projection hook on the augmented state (y, Q[, Q_slip]) (n = y.size);
+    records the drift."""
 
-    def __init__(self, model):
-        self.model, self.drift = model, []
+    def __init__(self, model, n):
+        self.model, self.n, self.drift = model, n, []
 
     def __call__(self, t, Y):
-        y, drift = self.model.project(Y[:-1])
+        y, drift = self.model.project(Y[:self.n])
         self.drift.append(tuple(drift))
-        return np.concatenate([y, Y[-1:]])
+        return np.concatenate([y, Y[self.n:]])
 
 
 #: the per-output and per-step lists of a run (the trajectory so far)
 _SERIES = ("T", "E", "W", "AE", "VE", "Q", "Y", "step_t", "step_h")
+#: ... and of a run with a slip (observe reports W_slip): W_slip and Q_slip / 8 pi per output
+_SLIP_SERIES = ("WS", "QS")
 
 
 def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = None) -> dict:
@@ -360,12 +374,27 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
     bad = curves.problem(*model.meridian(model.y0, MERIDIAN_POINTS))
     if bad is not None:
         raise ValueError(f"scene {sc.name}: the initial shape is unusable: {bad}")
+    n = model.y0.size
+    o0 = model.observe(model.y0)
+    slip = o0.get("W_slip") is not None  # a second quadrature Q_slip' = 2 W_slip (module doc)
+    series = _SERIES + (_SLIP_SERIES if slip else ())
 
-    def rhs(t, Y):
-        ydot, W = model.velocity(Y[:-1])
-        return np.concatenate([ydot, [2.0 * W]])
+    if not slip:
+        def rhs(t, Y):
+            ydot, W = model.velocity(Y[:-1])
+            return np.concatenate([ydot, [2.0 * W]])
+    else:
+        vslip = getattr(model, "velocity_slip", None)
 
-    proj = _Projection(model)
+        def rhs(t, Y):
+            y = Y[:n]
+            if vslip is not None:
+                ydot, W, Ws = vslip(y)
+            else:
+                (ydot, W), Ws = model.velocity(y), model.observe(y)["W_slip"]
+            return np.concatenate([ydot, [2.0 * W, 2.0 * Ws]])
+
+    proj = _Projection(model, n)
     every = sc.output.every / tau
     until = None if itg.until == "equilibrium" else itg.until / tau
     fingerprint = scene_fingerprint(sc)
@@ -383,8 +412,11 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                              f"(resume only the scene and solver that wrote it)")
         if ck["y0"].shape != model.y0.shape or not np.array_equal(ck["y0"], model.y0):
             raise ValueError(f"cannot resume: the initial state differs from that of {ck_path}")
+        if slip != all(k in ck["trajectory"] for k in _SLIP_SERIES):
+            raise ValueError(f"cannot resume: {ck_path} was written "
+                             f"{'without' if slip else 'with'} the slip's quadrature")
         solver = cls.from_state(rhs, ck["integrator"], project=proj)
-        tr = {k: list(ck["trajectory"][k]) for k in _SERIES}
+        tr = {k: list(ck["trajectory"][k]) for k in series}
         proj.drift = [tuple(row) for row in ck["drift"]]
         status, message = ck["status"], ck["message"]
         wall0 -= ck["wall"]
@@ -392,14 +424,16 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
         if ck.get("model") is not None and hasattr(model, "set_state"):
             model.set_state(ck["model"])
     else:
-        Y0 = np.concatenate([model.y0, [0.0]])
+        Y0 = np.concatenate([model.y0, [0.0, 0.0] if slip else [0.0]])
         h = None if itg.step is None else itg.step / tau
         first_out = every if until is None else min(every, until)
         solver = cls(rhs, 0.0, Y0, first_out, h=h, rtol=itg.rtol, atol=itg.atol, project=proj)
-        o = model.observe(model.y0)
+        o = o0
         tr = {"T": [0.0], "E": [o["e"]], "W": [o["W"]], "AE": [o["area_error"]],
               "VE": [o["volume_error"]], "Q": [0.0], "Y": [model.y0.copy()],
               "step_t": [], "step_h": []}
+        if slip:
+            tr.update(WS=[o["W_slip"]], QS=[0.0])
         status, message, resumed = None, "", 0
         if ck_path is not None and ck_path.exists():
             ck_path.unlink()  # a fresh run: an old checkpoint must not be resumed by mistake
@@ -423,7 +457,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
         checkpoint.write(ck_path, {
             "scene": fingerprint, "solver": model.solver, "y0": model.y0,
             "integrator": state, "status": st, "message": msg,
-            "trajectory": {k: np.array(tr[k][:lengths[k]]) for k in _SERIES},
+            "trajectory": {k: np.array(tr[k][:lengths[k]]) for k in series},
             "drift": np.array(proj.drift[:nd], dtype=float).reshape(-1, 2),
             "wall": time.perf_counter() - wall0, "resumed": resumed,
             "model": model.get_state() if hasattr(model, "get_state") else None})
@@ -476,7 +510,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
             if len(hs) > COLLAPSE_STEPS and \
                     np.median(hs[-COLLAPSE_STEPS:]) < min(COLLAPSE_RATIO * max(hs),
                                                           COLLAPSE_STEP):
-                geo = _collapse_geometry(*model.meridian(solver.y[:-1], MERIDIAN_POINTS))
+                geo = _collapse_geometry(*model.meridian(solver.y[:n], MERIDIAN_POINTS))
                 if collapsed is None:  # the first collapsed step: the reference geometry
                     collapsed = (solver.nsteps, geo)
                 first = collapsed[1]
@@ -514,10 +548,10 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
             if not np.all(np.isfinite(Yt)):
                 bad = "non-finite state"
             else:
-                bad = curves.problem(*model.meridian(Yt[:-1], MERIDIAN_POINTS))
+                bad = curves.problem(*model.meridian(Yt[:n], MERIDIAN_POINTS))
             if bad is None:
-                e, W, ea, ev = _observe(model, Yt[:-1])
-                if not (np.isfinite(e) and np.isfinite(W)):
+                e, W, ea, ev, Ws = _observe(model, Yt[:n])
+                if not (np.isfinite(e) and np.isfinite(W) and (not slip or np.isfinite(Ws))):
                     bad = "non-finite energy or dissipation"
             if bad is not None:
                 status = ("failed: non-finite state" if "non-finite" in bad else
@@ -528,8 +562,11 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                            f"checkpoint end at the last good output t = {tr['T'][-1] * tau:.6e} s")
                 break
             for k, v in zip(("T", "E", "W", "AE", "VE", "Q", "Y"),
-                            (solver.t, e, W, ea, ev, Yt[-1] / (8.0 * np.pi), Yt[:-1].copy())):
+                            (solver.t, e, W, ea, ev, Yt[n] / (8.0 * np.pi), Yt[:n].copy())):
                 tr[k].append(v)
+            if slip:
+                tr["WS"].append(Ws)
+                tr["QS"].append(Yt[n + 1] / (8.0 * np.pi))
             E = tr["E"]
             if until is not None and solver.t >= until * (1 - 1e-12):
                 status, message = "finished", f"reached until = {itg.until} s"
@@ -571,7 +608,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
 
 def _observe(model, y):
     o = model.observe(y)
-    return o["e"], o["W"], o["area_error"], o["volume_error"]
+    return o["e"], o["W"], o["area_error"], o["volume_error"], o.get("W_slip")
 
 
 def _arrays(model, tr, proj, tau):
@@ -583,7 +620,9 @@ def _arrays(model, tr, proj, tau):
                 r=np.array([s[0] for s in shapes]), z=np.array([s[1] for s in shapes]),
                 step_times_s=np.array(tr["step_t"]) * tau,
                 step_sizes_s=np.array(tr["step_h"]) * tau,
-                drift_area=drift[:, 0], drift_volume=drift[:, 1], **model.arrays())
+                drift_area=drift[:, 0], drift_volume=drift[:, 1], **model.arrays(),
+                **({"W_slip": np.array(tr["WS"], dtype=float),
+                    "dissipated_slip": np.array(tr["QS"], dtype=float)} if "QS" in tr else {}))
 
 
 def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
@@ -592,8 +631,11 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
     status, message = summary["status"], summary["message"]
     T, E, AE, VE, Q = (np.array(tr[k], dtype=float) for k in ("T", "E", "AE", "VE", "Q"))
     fit = relaxation_fit(T, E)
-    per, cum, nint = identity_errors(E, Q)
-    body = identity_errors(E, Q, BODY_FLOOR)[0]
+    slip = "QS" in tr
+    QS = np.array(tr["QS"], dtype=float) if slip else None
+    Qt = Q + QS if slip else Q  # the identity with the slip's share (module doc)
+    per, cum, nint = identity_errors(E, Qt)
+    body = identity_errors(E, Qt, BODY_FLOOR)[0]
     drift = np.array(proj.drift, dtype=float).reshape(-1, 2)
     yf = tr["Y"][-1]
     vol = sc.physics.constrain_volume
@@ -631,7 +673,8 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
         "energy_identity_error_cumulative": cum,
         "energy_identity_error_body": body,
         "energy_identity_body_floor": BODY_FLOOR,
-        "energy_identity_kind": "per output interval |de + dq| / dq with dq = 2 ∫ W dt / 8 pi "
+        "energy_identity_kind": "per output interval |de + dq| / dq with dq = 2 ∫ W"
+                                + (" + W_slip" if slip else "") + " dt / 8 pi "
                                 "integrated as a state component; intervals with dq > "
                                 f"{IDENTITY_FLOOR:g} e_0",
         "area_error": float(np.abs(AE).max()),
@@ -646,6 +689,25 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
         "final_branch": final_branch,
         "seconds": time.perf_counter() - wall0,
     })
+    if slip:  # the slip's share, and the identity with W alone (for information)
+        per0, cum0, _ = identity_errors(E, Q)
+        total = Q[-1] + QS[-1]
+        summary.update({
+            "slip_dissipation": float(QS[-1]),
+            "slip_dissipation_fraction": float(QS[-1] / total) if total > 0 else None,
+            "slip_dissipation_max_interval_fraction": _max_share(Q, QS),
+            "energy_identity_error_without_slip": per0,
+            "energy_identity_error_cumulative_without_slip": cum0,
+            "energy_identity_error_body_without_slip": identity_errors(E, Q, BODY_FLOOR)[0],
+        })
+
+
+def _max_share(Q, QS):
+    """Largest share dq_slip / (dq + dq_slip) of an output interval's dissipated energy."""
+    dq, ds = np.diff(Q), np.diff(QS)
+    tot = dq + ds
+    sel = tot > 0
+    return float(np.max(np.abs(ds[sel]) / tot[sel])) if sel.any() else None
 
 
 # ------------------------------------------------------------------------------ outputs
