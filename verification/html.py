@@ -110,17 +110,20 @@ def page(header: dict, sections: list[dict], screenshot: str | None = None) -> s
         np_ = sum(c["pass"] for c in s["claims"])
         rows.append(f"<tr><td><a href=\"#{_e(s['name'])}\">{_e(s['title'])}</a></td>"
                     f"<td>{status}</td><td class=\"num\">{s['cases']}</td>"
+                    f"<td class=\"num\">{s.get('resumed_cases', 0)}</td>"
                     f"<td class=\"num\">{s.get('failed_cases', 0)}</td>"
                     f"<td class=\"num\">{s['seconds']:.1f}</td>"
                     f"<td class=\"num\">{_secs(s.get('summary_seconds'))}</td>"
                     f"<td class=\"num\">{_secs(s.get('case_seconds'))}</td>"
                     f"<td class=\"num\">{np_}/{len(s['claims'])}</td></tr>")
     body.append("<table><caption>Sections and their wall times</caption><tr><th>section</th>"
-                "<th>status</th><th>cases</th><th>failed cases</th><th>wall time (s)</th>"
+                "<th>status</th><th>cases</th><th>resumed cases</th><th>failed cases</th><th>wall time (s)</th>"
                 "<th>of which summary (s)</th><th>cases' run time (s)</th>"
                 "<th>claims passed</th></tr>" + "".join(rows) + "</table>")
     if h.get("section_times"):
         body.append(f"<p>{_e(h['section_times'])}</p>")
+    if h.get("cases_note"):
+        body.append(f"<p>Cases: {_e(h['cases_note'])}.</p>")
     for s in sections:
         body.append(f'<h2 id="{_e(s["name"])}">{_e(s["title"])}</h2>')
         body.append(f"<p>Wall time {s['seconds']:.1f} s, {s['cases']} cases.</p>")

@@ -26,8 +26,14 @@ that raises does not fail its section: it is recorded as failed (the exception's
 message) and the study's summarise reports it as a FAIL claim and draws the other results.
 After each section ``summary.md`` and ``results.json`` hold the sections done so far (verdict
 INCOMPLETE), so an interrupted long run leaves what it did.
-Every number written comes from this invocation. The exit status is 0 once the report is
-written, or with ``--strict`` 1 if any claim failed or a present study raised.
+Every case's result is also stored as it arrives in ``DIR/cases`` (:class:`verification.sweeps.
+CaseStore`). Every number written comes from this invocation, except with ``--resume``: then the
+cases that an earlier invocation into the same ``DIR`` finished, with the same source code
+(:func:`verification.sweeps.source_id`: the packages' files and the numerical libraries'
+versions), are taken from that store and not run again; the header and each section say how many
+cases were resumed and the source id. Use it to finish a ``--full`` run that was interrupted. The
+exit status is 0 once the report is written, or with ``--strict`` 1 if any claim failed or a
+present study raised.
 """
 from __future__ import annotations
 
@@ -319,9 +325,12 @@ def header_info(level, wall=None, mode="local cluster") -> dict:
 
 def main(quick: bool = False, full: bool = False, out: str = "verification-report",
          strict: bool = False, serial: bool = False, scheduler: str | None = None,
-         quiet: bool = False, studies_only=None, screenshot: bool = True) -> int:
+         quiet: bool = False, studies_only=None, screenshot: bool = True,
+         resume: bool = False) -> int:
     """Write the report into ``out``; see the module docstring. ``studies_only``: names of the
-    studies to run (default: all of :data:`verification.studies.STUDIES`), for tests."""
+    studies to run (default: all of :data:`verification.studies.STUDIES`), for tests.
+    ``resume``: take the cases stored in ``out/cases`` by an earlier invocation of the same
+    source instead of running them."""
     from verification import html, studies, sweeps
 
     level = "quick" if quick else ("full" if full else "default")
@@ -333,6 +342,9 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
                                     f"local cluster ({sweeps.LOCAL_WORKERS} processes x 1 thread)")
     names = [NAME] + [s for s in studies.STUDIES if studies_only is None or s in studies_only]
     sections = []
+    store = sweeps.CaseStore(out_root / "cases")
+    if not quiet and resume:
+        print(f"resuming from {out_root / 'cases'} (source id {store.source})", file=sys.stderr)
     with sweeps.dask_client(scheduler=scheduler, serial=serial) as client:
         # every section's cases are submitted before the first is waited for (with a cluster),
         # so the workers run the later sections' cases while this process summarises
@@ -341,7 +353,8 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
             try:
                 module = (importlib.import_module("verification.report") if name == NAME
                           else studies.load(name))
-                pending[name] = sweeps.Sweep(module, level, client=client, progress=not quiet)
+                pending[name] = sweeps.Sweep(module, level, client=client, progress=not quiet,
+                                             store=store, resume=resume)
             except Exception as exc:        # reported by _section (missing or failed)
                 pending[name] = exc
 
@@ -361,16 +374,18 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
             if isinstance(p, sweeps.Sweep):
                 p.cancel()                 # a failed section's cases stop occupying the workers
                 sec["case_seconds"] = float(sum(t for t in p.case_seconds if t is not None))
+                sec["resumed_cases"] = int(sum(p.resumed))
             sections.append(sec)
             if name == NAME and sec["tables"]:
                 _print_table(sec["tables"][0])
             if len(sections) < len(names):     # a long run leaves what it has done so far
                 _write_partial(out_root, level, mode, t_start, load_start, serial, sections,
-                               len(names))
+                               len(names), store, resume)
     wall = time.perf_counter() - t_start
     head = header_info(level, wall, mode)
     head["load"] = f"at start {load_start}, at end {head['load']} (1, 5, 15 min averages)"
     head["section_times"] = SECTION_TIMES_SERIAL if serial else SECTION_TIMES
+    head.update(_store_info(store, resume, sections))
 
     shot = {"status": "skipped", "message": "screenshot not requested"}
     from verification import screenshot as shotmod
@@ -414,12 +429,28 @@ def main(quick: bool = False, full: bool = False, out: str = "verification-repor
 
 
 
-def _write_partial(out_root, level, mode, t_start, load_start, serial, sections, total):
+def _store_info(store, resume, sections) -> dict:
+    """The header's account of the case store: source id, and how many cases were resumed."""
+    n = sum(s.get("resumed_cases", 0) for s in sections)
+    total = sum(s.get("cases", 0) for s in sections)
+    if not resume:
+        text = (f"every case ran in this invocation (source id {store.source}; results stored "
+                f"in cases/ for --resume)")
+    else:
+        text = (f"--resume: {n} of {total} cases taken from cases/, computed by an earlier "
+                f"invocation of the same source (id {store.source}); the others ran in this one")
+    return {"source_id": store.source, "resumed_cases": n, "cases_note": text}
+
+
+def _write_partial(out_root, level, mode, t_start, load_start, serial, sections, total,
+                   store=None, resume=False):
     """summary.md and results.json of the sections done so far, verdict INCOMPLETE (the
     complete report overwrites them)."""
     head = header_info(level, time.perf_counter() - t_start, mode)
     head["load"] = f"at start {load_start}, now {head['load']} (1, 5, 15 min averages)"
     head["section_times"] = SECTION_TIMES_SERIAL if serial else SECTION_TIMES
+    if store is not None:
+        head.update(_store_info(store, resume, sections))
     verdict = f"INCOMPLETE ({len(sections)} of {total} sections done)"
     shot = {"status": "skipped", "message": "not yet taken (the report is incomplete)"}
     _write_summary(out_root / "summary.md", head, sections, shot, verdict)
@@ -441,11 +472,13 @@ def _write_summary(path, head, sections, shot, verdict):
          f"load average {head['load']}.", "",
          f"**{verdict}**: {sum(c['pass'] for s in sections for c in s['claims'])} of "
          f"{sum(len(s['claims']) for s in sections)} claims pass.", "",
-         head.get("section_times", ""), "",
-         "| section | status | cases | failed cases | wall (s) | of which summary (s) | "
-         "cases' run time (s) | claims passed |", "|---|---|---|---|---|---|---|---|"]
+         head.get("section_times", ""), "", head.get("cases_note", ""), "",
+         "| section | status | cases | resumed cases | failed cases | wall (s) | of which "
+         "summary (s) | cases' run time (s) | claims passed |",
+         "|---|---|---|---|---|---|---|---|---|"]
     for s in sections:
-        L.append(f"| {s['title']} | {s['status']} | {s['cases']} | {s.get('failed_cases', 0)} | "
+        L.append(f"| {s['title']} | {s['status']} | {s['cases']} | {s.get('resumed_cases', 0)} | "
+                 f"{s.get('failed_cases', 0)} | "
                  f"{s['seconds']:.1f} | {_fmt(s.get('summary_seconds'), '.1f')} | "
                  f"{_fmt(s.get('case_seconds'), '.1f')} | "
                  f"{sum(c['pass'] for c in s['claims'])}/{len(s['claims'])} |")
@@ -490,10 +523,13 @@ def add_arguments(parser) -> None:
     r.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="an existing Dask scheduler (e.g. tcp://127.0.0.1:8786)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.add_argument("--resume", action="store_true",
+                        help="take the cases an earlier (interrupted) invocation into the same "
+                             "--out folder finished with the same source code, run the rest")
 
 
 def main_from_args(args) -> int:
     """``vesicle verify`` with the options of :func:`add_arguments`."""
     return main(quick=args.quick, full=args.full, out=args.out, strict=args.strict,
                 serial=getattr(args, "serial", False), scheduler=getattr(args, "scheduler", None),
-                quiet=getattr(args, "quiet", False))
+                quiet=getattr(args, "quiet", False), resume=getattr(args, "resume", False))

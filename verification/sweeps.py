@@ -22,14 +22,28 @@ the other cases still run, and the study's ``summarise`` gets every result in ca
 One cluster serves a whole report: open it with :func:`dask_client` (a context manager that also
 closes it on error or Ctrl-C) and pass the client to :func:`run_sweep`, or make a :class:`Sweep`
 per study (which submits its cases at once) and collect them later, as the report does.
+
+Nothing is lost when a long sweep is interrupted: with a :class:`CaseStore` every result is
+written to disk as soon as it arrives, and a later sweep with ``resume=True`` takes the stored
+results of the same cases computed by the same source code (:func:`source_id`) instead of running
+them again; only the cases that did not finish, or failed, run. A stored result is the pickled
+result itself, so a resumed sweep returns exactly what a fresh one would (the cases are
+independent of each other and of their order, :func:`reset_solver_state`).
 """
 from __future__ import annotations
 
 import contextlib
+import datetime
+import hashlib
 import importlib
+import importlib.util
+import json
 import math
+import os
+import pickle
 import sys
 import time
+from pathlib import Path
 
 #: workers and threads of the default local cluster (this machine has two cores)
 LOCAL_WORKERS = 2
@@ -156,6 +170,101 @@ def _timed(module_name: str, case: dict, raise_errors: bool = False):
     return res, time.perf_counter() - t0
 
 
+# ------------------------------------------------------------------------------ stored cases
+#: the packages whose source makes a result (their .py and .toml files are hashed by source_id)
+SOURCE_PACKAGES = ("spline_ref", "membrane_fem", "vesicle_common", "verification")
+#: libraries whose version is part of the source id (another version may change the last bits)
+SOURCE_LIBRARIES = ("numpy", "scipy", "scikit-fem")
+
+
+def source_id() -> str:
+    """A hash of everything a case's result depends on: the source files (``*.py``, ``*.toml``)
+    of :data:`SOURCE_PACKAGES` as imported, the Python version and the versions of
+    :data:`SOURCE_LIBRARIES`. Two runs with the same id compute the same results."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    h = hashlib.sha256()
+    h.update(f"python {sys.version}\n".encode())
+    for lib in SOURCE_LIBRARIES:
+        try:
+            v = version(lib)
+        except PackageNotFoundError:
+            v = "absent"
+        h.update(f"{lib} {v}\n".encode())
+    for name in SOURCE_PACKAGES:
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.submodule_search_locations:
+            h.update(f"{name} absent\n".encode())
+            continue
+        root = Path(list(spec.submodule_search_locations)[0])
+        files = sorted(p for ext in ("*.py", "*.toml") for p in root.rglob(ext)
+                       if "__pycache__" not in p.parts)
+        for p in files:
+            h.update(f"{name}/{p.relative_to(root).as_posix()}\n".encode())
+            h.update(hashlib.sha256(p.read_bytes()).digest())
+    return h.hexdigest()[:16]
+
+
+def case_key(module_name: str, case: dict) -> str:
+    """The file name of a case in a :class:`CaseStore`: a hash of its study module and case."""
+    text = json.dumps({"module": module_name, "case": case}, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+class CaseStore:
+    """The results of finished cases on disk, one pickle per case (``folder/<key>.pkl``).
+
+    Each file holds the study module, the case, the :func:`source_id` it was computed with, the
+    result, its wall time and when it finished; it is written atomically (a temporary file, then
+    renamed), so an interrupted run never leaves a half-written one. :meth:`get` returns a stored
+    result only for the same module, case and source id; failed results are stored (for the
+    record) but never returned: a failure may come from the machine (a wall limit, a killed
+    worker), so a resumed sweep runs the case again.
+    """
+
+    def __init__(self, folder, source: str | None = None):
+        self.folder = Path(folder)
+        self.source = source_id() if source is None else source
+        #: results written and taken by this store in this process
+        self.written = 0
+        self.taken = 0
+
+    def path(self, module_name: str, case: dict) -> Path:
+        return self.folder / f"{case_key(module_name, case)}.pkl"
+
+    def get(self, module_name: str, case: dict):
+        """(result, seconds, record) of a stored successful case of this source, or None."""
+        p = self.path(module_name, case)
+        try:
+            with open(p, "rb") as fh:
+                rec = pickle.load(fh)
+        except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError):
+            return None
+        if (not isinstance(rec, dict) or rec.get("module") != module_name
+                or rec.get("case") != case or rec.get("source") != self.source
+                or is_failed(rec.get("result"))):
+            return None
+        self.taken += 1
+        return rec["result"], rec.get("seconds"), rec
+
+    def put(self, module_name: str, case: dict, result, seconds) -> None:
+        """Store one finished case (atomically); a result that cannot be pickled is skipped."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        rec = {"module": module_name, "case": case, "source": self.source, "result": result,
+               "seconds": seconds,
+               "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(
+                   timespec="seconds")}
+        p = self.path(module_name, case)
+        tmp = p.with_name(p.name + f".tmp{os.getpid()}")
+        try:
+            with open(tmp, "wb") as fh:
+                pickle.dump(rec, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(tmp, p)
+            self.written += 1
+        except (pickle.PicklingError, TypeError, AttributeError):
+            tmp.unlink(missing_ok=True)
+
+
 # ------------------------------------------------------------------------------ sweeps
 class Sweep:
     """The cases of one study at one level, submitted at once and collected later.
@@ -165,34 +274,57 @@ class Sweep:
     idle between sections); without one (serial) they run when :meth:`results` is called.
     ``raise_errors``: a case that raises makes :meth:`results` raise (with the case in the
     message) instead of recording it with :func:`failed_result`.
+
+    ``store``: a :class:`CaseStore` that receives every result as it arrives; with ``resume``
+    the cases it already holds (same case, same source, not failed) are taken from it and not
+    run (:attr:`resumed` marks them; their :attr:`case_seconds` are those of the run that
+    computed them).
     """
 
     def __init__(self, study, level: str, client=None, progress: bool = True,
-                 raise_errors: bool = False):
+                 raise_errors: bool = False, store: CaseStore | None = None,
+                 resume: bool = False):
         if isinstance(study, str):
             study = importlib.import_module(f"verification.studies.{study}")
         self.module_name = study.__name__
         self.label = getattr(study, "NAME", self.module_name)
         self.cases = list(study.cases(level))
         self.client, self.progress, self.raise_errors = client, progress, raise_errors
+        self.store = store
         #: wall time of each case where it ran (s), filled by :meth:`results`
         self.case_seconds: list[float | None] = [None] * len(self.cases)
+        #: the results taken from the store (index -> result) and which cases they are
+        self._stored: dict[int, dict] = {}
+        self.resumed: list[bool] = [False] * len(self.cases)
+        if store is not None and resume:
+            for i, c in enumerate(self.cases):
+                hit = store.get(self.module_name, c)
+                if hit is not None:
+                    self._stored[i], self.case_seconds[i], _ = hit
+                    self.resumed[i] = True
+        #: the indices of the cases that run
+        self.to_run = [i for i in range(len(self.cases)) if i not in self._stored]
         self.futures = None
         if client is not None:
             # pure=False: a case is evaluated once per sweep even if an identical one ran before
-            self.futures = [client.submit(_timed, self.module_name, c, raise_errors,
-                                          pure=False) for c in self.cases]
+            self.futures = [client.submit(_timed, self.module_name, self.cases[i], raise_errors,
+                                          pure=False) for i in self.to_run]
+
+    def _keep(self, i, res, seconds):
+        if self.store is not None and seconds is not None:
+            self.store.put(self.module_name, self.cases[i], res, seconds)
 
     def results(self) -> list[dict]:
         """The results in case order (waits for them); see the class docstring."""
         bar = Progress(self.label, len(self.cases), enabled=self.progress)
+        bar.done = len(self._stored)
         try:
             if self.futures is None:
-                out = []
-                for i, case in enumerate(self.cases):
-                    res, self.case_seconds[i] = _timed(self.module_name, case,
-                                                       self.raise_errors)
-                    out.append(res)
+                out = [self._stored.get(i) for i in range(len(self.cases))]
+                for i in self.to_run:
+                    out[i], self.case_seconds[i] = _timed(self.module_name, self.cases[i],
+                                                          self.raise_errors)
+                    self._keep(i, out[i], self.case_seconds[i])
                     bar.step()
                 return out
             return self._collect(bar)
@@ -207,13 +339,14 @@ class Sweep:
     def _collect(self, bar):
         from distributed import as_completed
 
-        index = {f.key: i for i, f in enumerate(self.futures)}
-        out = [None] * len(self.cases)
+        index = {f.key: i for i, f in zip(self.to_run, self.futures)}
+        out = [self._stored.get(i) for i in range(len(self.cases))]
         try:
             for fut in as_completed(self.futures):
                 i = index[fut.key]
                 try:
                     out[i], self.case_seconds[i] = fut.result()
+                    self._keep(i, out[i], self.case_seconds[i])
                 except Exception as exc:   # the worker died (KilledWorker), or raise_errors
                     if self.raise_errors:
                         raise
@@ -226,7 +359,8 @@ class Sweep:
 
 
 def run_sweep(study, level: str, scheduler: str | None = None, serial: bool = False,
-              progress: bool = True, client=None, raise_errors: bool = False) -> list[dict]:
+              progress: bool = True, client=None, raise_errors: bool = False,
+              store: CaseStore | None = None, resume: bool = False) -> list[dict]:
     """``study.run_case`` over ``study.cases(level)``, results in case order (list of dicts).
 
     ``study``: a study module (or its name under ``verification.studies``). ``client``: an open
@@ -234,14 +368,13 @@ def run_sweep(study, level: str, scheduler: str | None = None, serial: bool = Fa
     for this sweep alone (or ``scheduler`` is connected to, or with ``serial`` none is used).
     A case that raises is recorded as :func:`failed_result` (its key :data:`FAILED` holds the
     exception's one-line message) and the others still run; with ``raise_errors`` it is raised
-    here instead (a RuntimeError naming the case).
+    here instead (a RuntimeError naming the case). ``store``, ``resume``: see :class:`Sweep`.
     """
+    kw = {"progress": progress, "raise_errors": raise_errors, "store": store, "resume": resume}
     if client is not None or serial:
-        return Sweep(study, level, client=client, progress=progress,
-                     raise_errors=raise_errors).results()
+        return Sweep(study, level, client=client, **kw).results()
     with dask_client(scheduler=scheduler) as own:
-        return Sweep(study, level, client=own, progress=progress,
-                     raise_errors=raise_errors).results()
+        return Sweep(study, level, client=own, **kw).results()
 
 
 # ------------------------------------------------------------------------------ identity check
