@@ -1,0 +1,82 @@
+"""The slaved slip's share in the energy identity (pressure = "P2+slaved"): the driver integrates
+W_slip (FemModel.velocity_slip) as a second quadrature, so E + Q + Q_slip = E(0) holds to the
+integrator's accuracy where E + Q alone misses the slip's share; and a resumed run continues
+the slip's series bit for bit."""
+import json
+
+import numpy as np
+import pytest
+
+from membrane_fem.relaxation import FemModel
+from vesicle_common import driver
+from vesicle_common.scenes import loads
+from vesicle_common.testing import mode_scene
+
+
+@pytest.fixture(autouse=True)
+def no_pictures():
+    with driver.options(plots=False, surfaces=False):
+        yield
+
+
+def _scene(until, every, n):
+    return loads(mode_scene(diss="membrane", until=until, every=every, amp=0.2, n=n))
+
+
+def test_identity_with_the_slip_share_is_much_smaller_than_without(tmp_path):
+    """Sphere + 0.2 P_2, membrane viscosity, 12 elements, to 0.005 s (outputs every 1e-3 s).
+    Measured: identity per body interval 4.7e-11 with the slip's share, 4.967e-6 without (the
+    slip's largest share of an interval's dissipation, 4.967e-6; 2.7e-6 of the total); to
+    0.01 s the same per interval. The bound with the slip's share is the scene's rtol (1e-8);
+    without it the identity misses the slip's share of each interval."""
+    sc = _scene(0.005, 1e-3, 12)
+    s = driver.run(FemModel(sc, pressure="P2+slaved"), sc, tmp_path / "a", quiet=True)
+    assert s["status"] == "finished"
+    with_slip, without = s["energy_identity_error_body"], \
+        s["energy_identity_error_body_without_slip"]
+    assert with_slip < 1e-8
+    assert without > 1e-6
+    assert with_slip < 1e-3 * without
+    # the W-only identity misses the slip's share of each interval's dissipation; the two
+    # differ by the identity error with the share over the share (4.7e-11 / 5e-6 ~ 1e-5,
+    # measured 1.2e-5)
+    assert without == pytest.approx(s["slip_dissipation_max_interval_fraction"], rel=1e-4)
+    tr = np.load(tmp_path / "a" / "trajectory.npz")
+    assert tr["dissipated_slip"][-1] == s["slip_dissipation"] > 0.0
+    assert np.all(np.diff(tr["dissipated_slip"]) > 0.0)
+
+
+class _Interrupted(FemModel):
+    """FemModel raising KeyboardInterrupt at its ``at``-th flow evaluation."""
+
+    def __init__(self, sc, at, **kw):
+        super().__init__(sc, **kw)
+        self.at, self.calls = at, 0
+
+    def velocity_slip(self, y):
+        self.calls += 1
+        if self.calls == self.at:
+            raise KeyboardInterrupt
+        return super().velocity_slip(y)
+
+
+def test_resume_gives_the_same_slip_series(tmp_path):
+    sc = _scene(0.004, 1e-3, 8)
+    ref = driver.run(FemModel(sc, pressure="P2+slaved"), sc, tmp_path / "ref", quiet=True)
+    assert ref["status"] == "finished"
+    with driver.options(checkpoint_steps=5):
+        with pytest.raises(KeyboardInterrupt):
+            driver.run(_Interrupted(sc, ref["nfev"] // 2, pressure="P2+slaved"), sc,
+                       tmp_path / "cut", quiet=True)
+    part = json.loads((tmp_path / "cut" / "summary.json").read_text())
+    assert part["status"] == "interrupted" and 0 < part["steps"] < ref["steps"]
+    res = driver.run(FemModel(sc, pressure="P2+slaved"), sc, tmp_path / "cut", quiet=True,
+                     resume=True)
+    assert res["resumed"] == 1 and res["status"] == "finished"
+    for k in ("steps", "nfev", "final_energy", "slip_dissipation", "energy_identity_error",
+              "energy_identity_error_without_slip"):
+        assert res[k] == ref[k], k
+    a, b = np.load(tmp_path / "ref" / "trajectory.npz"), np.load(tmp_path / "cut" /
+                                                                  "trajectory.npz")
+    for k in ("W_slip", "dissipated_slip", "dissipated", "e", "state"):
+        assert np.array_equal(a[k], b[k]), k
