@@ -47,6 +47,16 @@ from pathlib import Path
 
 #: workers and threads of the default local cluster (this machine has two cores)
 LOCAL_WORKERS = 2
+#: Dask's comm timeouts for the sweeps (its defaults are 30 s). On a starved machine (a report
+#: run under ``nice`` beside four busy processes on two cores, 2026-12-22) the scheduler's event
+#: loop missed the 30 s limits: the client lost its scheduler connection and Dask cancelled every
+#: submitted case ("scheduler-connection-lost"), so each became a failed case at 0 s
+COMM_TIMEOUTS = {"distributed.comm.timeouts.connect": "300s",
+                 "distributed.comm.timeouts.tcp": "600s"}
+#: how often a case whose future Dask cancelled (not this module: a lost connection, a restarted
+#: worker) is submitted again before it is recorded as failed; the cases are pure and their
+#: results do not depend on where or how often they ran
+RESUBMISSIONS = 2
 
 
 def reset_solver_state() -> None:
@@ -90,9 +100,12 @@ def dask_client(scheduler: str | None = None, serial: bool = False, workers: int
 
     from distributed import Client, LocalCluster
 
+    import dask
+
     logging.getLogger("distributed").setLevel(logging.CRITICAL)  # failures are raised here
     cluster = None
     client = None
+    timeouts = dask.config.set(COMM_TIMEOUTS)
     try:
         if scheduler:
             client = Client(scheduler, timeout=30)
@@ -107,6 +120,7 @@ def dask_client(scheduler: str | None = None, serial: bool = False, workers: int
             client.close()
         if cluster is not None:
             cluster.close()
+        timeouts.__exit__(None, None, None)
 
 
 class Progress:
@@ -302,6 +316,8 @@ class Sweep:
                 if hit is not None:
                     self._stored[i], self.case_seconds[i], _ = hit
                     self.resumed[i] = True
+        #: cases submitted again after Dask cancelled them (:data:`RESUBMISSIONS`)
+        self.resubmitted = 0
         #: the indices of the cases that run
         self.to_run = [i for i in range(len(self.cases)) if i not in self._stored]
         self.futures = None
@@ -341,9 +357,21 @@ class Sweep:
 
         index = {f.key: i for i, f in zip(self.to_run, self.futures)}
         out = [self._stored.get(i) for i in range(len(self.cases))]
+        again = dict.fromkeys(self.to_run, 0)
+        done = as_completed(self.futures)
         try:
-            for fut in as_completed(self.futures):
+            for fut in done:
                 i = index[fut.key]
+                if fut.status == "cancelled" and again[i] < RESUBMISSIONS:
+                    # Dask cancelled it (lost connection, restarted worker): run it again
+                    again[i] += 1
+                    self.resubmitted += 1
+                    new = self.client.submit(_timed, self.module_name, self.cases[i],
+                                             self.raise_errors, pure=False)
+                    index[new.key] = i
+                    self.futures.append(new)
+                    done.add(new)
+                    continue
                 try:
                     out[i], self.case_seconds[i] = fut.result()
                     self._keep(i, out[i], self.case_seconds[i])

@@ -133,3 +133,20 @@ def test_my_studies_identical_on_cluster_and_serial(name):
     serial = sweeps.run_sweep(name, "quick", serial=True, progress=False)
     parallel = sweeps.run_sweep(name, "quick", progress=False)
     assert sweeps.same_results(serial, parallel), sweeps.differences(serial, parallel)[:5]
+
+
+def test_a_case_cancelled_by_dask_is_submitted_again():
+    """A future Dask cancels (as on a lost scheduler connection, which turned every case of a
+    report run on a starved machine into a failure at 0 s) is submitted again, and the results
+    are those of the serial run."""
+    study = _cheap_study()
+    serial = sweeps.run_sweep(study, "quick", serial=True, progress=False)
+    with sweeps.dask_client() as client:
+        sweep = sweeps.Sweep(study, "quick", client=client, progress=False)
+        # the last three wait behind nine others on the two workers: still queued
+        client.cancel(sweep.futures[-3:])
+        cancelled = sum(f.status == "cancelled" for f in sweep.futures[-3:])
+        parallel = sweep.results()
+        assert cancelled > 0 and sweep.resubmitted == cancelled
+    assert not any(sweeps.is_failed(r) for r in parallel)
+    assert sweeps.same_results(serial, parallel), sweeps.differences(serial, parallel)
