@@ -409,6 +409,18 @@ SLAVED_FLOOR = 1e-6
 #: Newton iterations of the initial slaving (the initial state's parametrisation is carried to
 #: the slaved one before the flow starts; its shape changes only by the slip's weak normal part)
 SLAVED_INITIAL_ITERATIONS = 30
+#: pressure = "P2+slaved+convex": the spacing weight is the first of these for which the
+#: slip's Hessian K (on its directions, at the initial state and the flow's c0) is positive
+#: definite (:meth:`SlavedSlip.convex_spacing`). Measured at 24 elements, smallest eigenvalue
+#: of K with weights 1 / 10: pear-membrane 1.3e-3 / 2.1e-3, pear-membrane-free 2.2e-3 /
+#: 2.9e-3, stomatocyte-membrane-free 1.9e-3 / 2.1e-3, oblate-membrane -1.5e-2 / 3.7e-3,
+#: stomatocyte-membrane (c0 = 0.2 quenched to 0) -4.6 / 8.5e-4, stomatocyte-stokes -2.4 /
+#: -1.9e-3 (100: positive). With a negative direction the slip's Newton step (|eigenvalue|)
+#: runs away along it: the initial slaving of stomatocyte-membrane at weight 1 lowered e by
+#: 2.6e-4 in 30 clamped steps without converging and raised W from 0.25 to 1.0e3
+SLAVED_CONVEX_SPACINGS = (1.0, 10.0, 100.0, 1000.0)
+#: the suffix after SLAVED_SUFFIX that chooses the spacing weight so (pressure "P2+slaved+convex")
+SLAVED_CONVEX = "+convex"
 
 
 def node_second_derivatives(curve) -> np.ndarray:
@@ -497,25 +509,43 @@ class SlavedSlip:
         N = sla.null_space(C.T @ Sf, rcond=1e-13)
         return Sf @ N, C
 
-    def __call__(self, x, q=None, G=None, time=None):
-        """(s (ndof,), W_slip) at x; ``time`` overrides the relaxation time (1: a Newton step)."""
+    def _stiffness(self, x, q=None, G=None, spacing=None):
+        """(Sc, dE/dx on the free DOFs, dF/dx . Sc, K): the slip's directions, gradients and
+        Hessian of F = E + spacing P_s on them (``spacing`` default ``self.spacing``)."""
         from membrane_fem.functionals import Jet2
 
         op, fr, curve = self.op, self.curve.free, self.curve
+        spacing = self.spacing if spacing is None else spacing
         q = curve.jet(x) if q is None else q
         G = keep_gradients(op, x, q) if G is None else G
         Sc, _ = self.directions(x, q, G)
         gE = G[fr, 0]
         H = op.tab.matrix(fn.energy_density(Jet2.variables(q), c0=op.flow.c0).h)
         g = gE
-        if self.spacing:
+        if spacing:
             _, gs, Hs, gL = fn.spacing_penalty(curve, x)
-            g = g + self.spacing * gs[fr]
-            H = H + self.spacing * (Hs.toarray() - 2.0 * np.outer(gL, gL))
-        K = Sc.T @ H[np.ix_(fr, fr)] @ Sc
+            g = g + spacing * gs[fr]
+            H = H + spacing * (Hs.toarray() - 2.0 * np.outer(gL, gL))
+        return Sc, gE, Sc.T @ g, Sc.T @ H[np.ix_(fr, fr)] @ Sc
+
+    def convex_spacing(self, x, weights=SLAVED_CONVEX_SPACINGS) -> tuple[float, list]:
+        """(the first spacing weight in ``weights`` whose slip Hessian K at x is positive
+        definite, else the last; [(weight, smallest eigenvalue of K)] of those tried)."""
+        tried = []
+        for w in weights:
+            K = self._stiffness(x, spacing=w)[3]
+            tried.append((float(w), float(np.linalg.eigvalsh(0.5 * (K + K.T)).min())))
+            if tried[-1][1] > 0.0:
+                break
+        return tried[-1][0], tried
+
+    def __call__(self, x, q=None, G=None, time=None):
+        """(s (ndof,), W_slip) at x; ``time`` overrides the relaxation time (1: a Newton step)."""
+        fr, curve = self.curve.free, self.curve
+        Sc, gE, gS, K = self._stiffness(x, q, G)
         lam, Q = np.linalg.eigh(0.5 * (K + K.T))
         lam = np.maximum(np.abs(lam), self.floor * np.abs(lam).max())
-        a = -(Q @ ((Q.T @ (Sc.T @ g)) / lam)) / (self.time if time is None else time)
+        a = -(Q @ ((Q.T @ gS) / lam)) / (self.time if time is None else time)
         s = np.zeros(curve.ndof)
         s[fr] = Sc @ a
         return s, -0.5 * float(gE @ s[fr])
@@ -599,9 +629,15 @@ class FemModel:
         self.scene = sc
         self.c0 = sc.physics.c0
         self.volume = sc.physics.constrain_volume
-        self.slaved = pressure is not None and pressure.endswith(SLAVED_SUFFIX)
+        self.slaved = pressure is not None and SLAVED_SUFFIX in pressure
+        convex = False
         if self.slaved:
-            pressure = pressure[:-len(SLAVED_SUFFIX)] or None
+            pressure, _, option = pressure.partition(SLAVED_SUFFIX)
+            pressure = pressure or None
+            if option not in ("", SLAVED_CONVEX):
+                raise ValueError(f"unknown slaved-slip option {option!r} (only "
+                                 f"{SLAVED_CONVEX!r})")
+            convex = option == SLAVED_CONVEX
             if sc.discretization.mesh != "material" or force != "full":
                 raise ValueError(f"pressure {pressure or ''}{SLAVED_SUFFIX!r}: the slaved slip is "
                                  f"the mesh motion; it needs [discretization] mesh = "
@@ -644,9 +680,14 @@ class FemModel:
         if self.slaved:
             self.slip = SlavedSlip(self.op, self.volume)
             if x0 is not None:
+                if convex:
+                    self.slip.spacing, tried = self.slip.convex_spacing(x0)
+                    self.info["slaved_spacing_tried"] = tried
+                self.resolution["slaved_spacing"] = self.slip.spacing
                 e0 = fn.energy(self.curve, x0, self.c0)
                 x1, its, last = self.slip.slave(x0, self.projection)
                 self.info["slaved_initial"] = {
+                    "spacing": self.slip.spacing,
                     "iterations": its, "last_energy_change": last,
                     "max_dof_change": float(np.abs(x1 - x0).max()),
                     "energy_change": float((fn.energy(self.curve, x1, self.c0) - e0) / EIGHT_PI)}

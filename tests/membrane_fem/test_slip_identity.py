@@ -80,3 +80,32 @@ def test_resume_gives_the_same_slip_series(tmp_path):
                                                                   "trajectory.npz")
     for k in ("W_slip", "dissipated_slip", "dissipated", "e", "state"):
         assert np.array_equal(a[k], b[k]), k
+
+
+def _stomatocyte(mesh="material"):
+    import dataclasses
+
+    from vesicle_common.scenes import load
+
+    sc = load("stomatocyte-membrane")
+    return dataclasses.replace(sc, discretization=dataclasses.replace(sc.discretization,
+                                                                      mesh=mesh))
+
+
+def test_convex_spacing_stops_the_runaway_initial_slaving():
+    """stomatocyte-membrane (c0 = 0.2 quenched to 0), 24 elements: with spacing weight 1 the
+    slip's Hessian has a negative direction (smallest eigenvalue -4.6, measured) and the
+    initial slaving runs away along it (30 clamped steps, W from 0.249 to 1.04e3); "+convex"
+    takes the weight 10 (smallest eigenvalue 8.5e-4) and the slaved start keeps W at 0.253."""
+    from membrane_fem.relaxation import initial_curve
+
+    sc = _stomatocyte()
+    m = FemModel(sc, 24, "P2+slaved+convex")
+    tried = m.info["slaved_spacing_tried"]
+    assert [w for w, _ in tried] == [1.0, 10.0] and tried[0][1] < 0.0 < tried[1][1]
+    assert m.slip.spacing == 10.0 and m.resolution["slaved_spacing"] == 10.0
+    _, x0, _ = initial_curve(sc, 24)
+    W0, W = m.op.velocity(x0)[2], m.observe(m.y0)["W"]
+    assert abs(W / W0 - 1.0) < 0.05  # measured 1.6e-2
+    with pytest.raises(ValueError, match="slaved-slip option"):
+        FemModel(sc, 8, "P2+slaved+nonsense")
