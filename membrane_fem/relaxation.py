@@ -412,12 +412,12 @@ SLAVED_INITIAL_ITERATIONS = 30
 #: pressure = "P2+slaved+convex": the spacing weight is the first of these for which the
 #: slip's Hessian K (on its directions, at the initial state and the flow's c0) is positive
 #: definite (:meth:`SlavedSlip.convex_spacing`). Measured at 24 elements, smallest eigenvalue
-#: of K with weights 1 / 10: pear-membrane 1.3e-3 / 2.1e-3, pear-membrane-free 2.2e-3 /
-#: 2.9e-3, stomatocyte-membrane-free 1.9e-3 / 2.1e-3, oblate-membrane -1.5e-2 / 3.7e-3,
-#: stomatocyte-membrane (c0 = 0.2 quenched to 0) -4.6 / 8.5e-4, stomatocyte-stokes -2.4 /
-#: -1.9e-3 (100: positive). With a negative direction the slip's Newton step (|eigenvalue|)
-#: runs away along it: the initial slaving of stomatocyte-membrane at weight 1 lowered e by
-#: 2.6e-4 in 30 clamped steps without converging and raised W from 0.25 to 1.0e3
+#: of K at the initial state with weights 1 / 10: the pears (membrane, -free, -stokes) 2.6e-3
+#: (weight 1 kept), stomatocyte-membrane-free 1.1e-4 (kept), oblate-membrane -1.3e-2 / 1.1e-3,
+#: the quenched stomatocytes (c0 = 0.2 -> 0: -membrane, -stokes, -membrane-stokes) -4.6 /
+#: 8.5e-4. With a negative direction the slip's Newton step (|eigenvalue|) runs away along
+#: it: the initial slaving of stomatocyte-membrane at weight 1 lowered e by 2.6e-4 in 30
+#: clamped steps without converging and raised W from 0.25 to 1.0e3 (weight 10: e by 2.3e-7)
 SLAVED_CONVEX_SPACINGS = (1.0, 10.0, 100.0, 1000.0)
 #: the suffix after SLAVED_SUFFIX that chooses the spacing weight so (pressure "P2+slaved+convex")
 SLAVED_CONVEX = "+convex"
