@@ -96,7 +96,9 @@ E + P_s along Sc (its Hessian there, made positive definite). Derivation notes, 
   step (stiffness ratio ~1e8: the L2 metric spreads the slip rates over 0.03..9e3 / eps); the
   Hessian metric makes them about 1/SLAVED_TIME;
 * energy: dE/dt = -2 W - 2 W_slip, W_slip = -(1/2) dE/dx . s (:meth:`FemModel.observe`
-  reports it; the driver integrates W only). The initial state is slaved first
+  reports it, :meth:`FemModel.velocity_slip` supplies it to the driver, which integrates it
+  as a second quadrature: the reported identity is E + Q + Q_slip = E(0), the W-only one
+  ``energy_identity_error*_without_slip``). The initial state is slaved first
   (:meth:`SlavedSlip.slave`: 25 Newton steps at 12 elements, 2 at 24, e down by 1.4e-6 and
   8.8e-8 on the sphere mode), which removes the initial slip transient;
 * what the slip costs: its directions are not exactly shape preserving (the normal velocity of
@@ -118,8 +120,8 @@ above: the spline at 24 spans gives 5.619783e-2 there; the fitted tau_E moves by
 sampling of the nonlinear window): 12 elements 5.619817e-2 (6.6e-6), 24 elements 5.619786e-2
 (1.0e-6), identity per body interval 3.1e-7 at 24. Energy identity per body interval at 12
 elements 5.0e-6 (outputs every 1e-3 s; the slip's share of the dissipation <= 2.6e-6 per
-interval, 2.1e-6 of the total; 1.8e-6 with SLAVED_TIME 1e-4): the driver integrates W, not
-W_slip. pear-membrane, 24 elements: tau_E = 1.223086e-2 s (1.1e-5 from the spline's
+interval, 2.1e-6 of the total; 1.8e-6 with SLAVED_TIME 1e-4) with W alone; with the slip's
+share integrated (the driver's second quadrature) 4.7e-11 (to 0.01 s). pear-membrane, 24 elements: tau_E = 1.223086e-2 s (1.1e-5 from the spline's
 48 spans), e_inf 1.38744045708 (the FEM statics' prolate at v = 0.8, 24 elements:
 1.38744045708), final e 1.38744051339 (2.3e-8 above the spline's 1.38744049, the stopping rule
 on each solver's discretisation), identity per body interval 1.1e-5 (slip share <= 7.7e-7),
@@ -475,7 +477,8 @@ class SlavedSlip:
     dV/dx . s = 0, d(int z dS)/dx . s = 0) exactly; a minimises (time/2) a^T K a +
     dF/dx . Sc a, F = E + ``spacing`` P_s, K the Hessian of F on Sc made positive definite (:data:`SLAVED_FLOOR`):
     a Newton step per ``time`` (reduced). Then dE/dt = -2 W - 2 W_slip with W_slip =
-    -(1/2) dE/dx . s (what the driver's identity leaves out; :meth:`FemModel.observe`)."""
+    -(1/2) dE/dx . s (:meth:`FemModel.observe`; the driver integrates it, :meth:`FemModel.
+    velocity_slip`)."""
 
     def __init__(self, op, volume: bool, time: float | None = None,
                  spacing: float | None = None, floor: float | None = None):
