@@ -722,7 +722,15 @@ class FemModel:
                 rates[0] = -2.0 * W
             xdot = mesh_velocity(self.op, x, xdot, self.mesh_weight, keep=G, slip=slip,
                                  rates=rates, material=self.adaptive)
-        return xdot[self.curve.free], W, W_slip
+        ydot = xdot[self.curve.free]
+        if not (np.all(np.isfinite(ydot)) and np.isfinite(W)):
+            # an implicit integrator's Newton iterate far from the accepted states (the KKT
+            # solve overflows on a degenerate curve): raised, so that the iteration fails and
+            # the step is retried (vesicle_common.integrators.STAGE_ERRORS) instead of the
+            # non-finite f reaching the stage solve (stomatocyte-membrane, 48 elements,
+            # P2+slaved: "array must not contain infs or NaNs" at t = 0.0747 s)
+            raise FloatingPointError("non-finite velocity")
+        return ydot, W, W_slip
 
     def project(self, y):
         return self.projection(y)

@@ -109,3 +109,19 @@ def test_convex_spacing_stops_the_runaway_initial_slaving():
     assert abs(W / W0 - 1.0) < 0.05  # measured 1.6e-2
     with pytest.raises(ValueError, match="slaved-slip option"):
         FemModel(sc, 8, "P2+slaved+nonsense")
+
+
+def test_a_non_finite_velocity_is_raised_for_the_newton_iteration():
+    """A non-finite flow (an implicit step's wild iterate) raises FloatingPointError, one of
+    the integrators' STAGE_ERRORS, so the Newton iteration fails and the step is retried; a
+    returned NaN reached Radau's stage solve and ended the run (stomatocyte-membrane, 48
+    elements, t = 0.0747 s)."""
+    from vesicle_common.integrators import STAGE_ERRORS
+
+    sc = _scene(0.004, 1e-3, 8)
+    m = FemModel(sc, pressure="P2+slaved")
+    y = m.y0.copy()
+    y[3] = np.nan
+    with pytest.raises(FloatingPointError):
+        m.velocity_slip(y)
+    assert FloatingPointError in STAGE_ERRORS
