@@ -120,8 +120,14 @@ def test_a_non_finite_velocity_is_raised_for_the_newton_iteration():
 
     sc = _scene(0.004, 1e-3, 8)
     m = FemModel(sc, pressure="P2+slaved")
-    y = m.y0.copy()
-    y[3] = np.nan
+    flow = m.op.velocity
+
+    def overflowing(x):  # the KKT solve's overflow on a degenerate iterate, as measured
+        xdot, lam, W = flow(x)
+        xdot[m.curve.free[0]] = np.nan
+        return xdot, lam, W
+
+    m.op.velocity = overflowing
     with pytest.raises(FloatingPointError):
-        m.velocity_slip(y)
+        m.velocity_slip(m.y0)
     assert FloatingPointError in STAGE_ERRORS
