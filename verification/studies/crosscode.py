@@ -80,9 +80,32 @@ def fem_settings(name: str) -> dict:
     R0 at t = 0 (its singular start: the initial slaving moves the shape) and 8.1e-5 from
     7.5e-3 s on; pear-membrane at 48 elements tau 4.0e-6 from the spline's 48 spans;
     pear-membrane-stokes at 24 elements 8.9e-6 in tau and 2.0e-8 in e from the spline's 48
-    spans (the spline's own 24 is 4.5e-3 off), at 48 elements 1.2e-6 and 3.9e-9. The stomatocyte scenes (necks, adapted meshes)
-    were not run with it and keep the ALE mesh with P2/2. Otherwise the scene's own (material
-    mesh)."""
+    spans (the spline's own 24 is 4.5e-3 off), at 48 elements 1.2e-6 and 3.9e-9.
+
+    The stomatocytes still return the ALE mesh with P2/2, which failed with NaN
+    (stomatocyte-stokes at t = 0.23 s after 2257 s of wall, stomatocyte-membrane at 0.27 s;
+    tests/verification/test_crosscode.py pins it). Measured with the material mesh and
+    "P2+slaved+convex" instead (the slip's spacing weight raised to 10, where its Hessian is
+    positive definite: at weight 1 the quenched stomatocyte's initial slaving ran away, W 0.25
+    -> 1.0e3), which finishes where the ALE failed; 2026-12-22 through run_case at 24/24
+    (revision d49a714, load 3-8), FEM / spline:
+    stomatocyte-membrane finishes at t = 0.45 s in 88 s, e 4.3e-6 above the spline's (FEM
+    1.98383939; the FEM statics' own c0 = 0 minimiser 1.98383505 at 24, 1.98383423 at 48: the
+    flow keeps the initial mesh, adapted to the c0 = 0.2 neck), identity per body interval
+    2.4e-8 with the slip's share (0.27 without), shapes 4.6e-5 R0 at t = 0 and 2.5e-2 R0 at
+    0.1 s: the spline at 24 spans is the unconverged one (e at 0.05 / 0.1 s: spline 24
+    1.98620 / 1.98492, spline 48 1.98502 / 1.98403, FEM 24 1.98499 / 1.98401, FEM 48 1.98500 at
+    0.05); the spline at 48 spans crawls (steps 1e-5 s, 636 of 1363 rejected at t = 0.11 s);
+    stomatocyte-stokes 200 s, fitted tau_E 0.0432 s against 0.0498 s (13 % off), e 4.5e-6,
+    shapes 3.2e-3 R0 (t = 0.05 s), 3.2e-4 at the end, identity 1.5e-8 (8.4e-2 without);
+    stomatocyte-membrane-stokes 203 s, tau_E 0.0545 against 0.0789 s (31 %), e 4.4e-6, shapes
+    1.5e-2 R0, identity 6.5e-9; stomatocyte-membrane-free not finished (stopped by hand at
+    t = 2.18 s, 1272 s of wall, inside the snap-through: e 1.98383 -> 1.95070, steps 4e-4 s,
+    834 of 1058 rejected; identity 1.7e-8). At 24 elements the driver calls each finished
+    FEM stomatocyte "stalled" (residual ratio 4.9e-2 - 5.1e-2 > STALL_RATIO; the FEM statics'
+    own minimiser at 24 has 2.4e-2, at 48 1.8e-3), so run_case has no FEM tau_E there (the
+    fitted ones above are the summary's relaxation_fit). None meets the 1e-4 / 1e-8 / 1e-4 R0
+    targets at 24. Otherwise the scene's own (material mesh)."""
     from vesicle_common.scenes import load
 
     d = load(name).physics.dissipation
