@@ -122,13 +122,13 @@ sampling of the nonlinear window): 12 elements 5.619817e-2 (6.6e-6), 24 elements
 elements 5.0e-6 (outputs every 1e-3 s; the slip's share of the dissipation <= 2.6e-6 per
 interval, 2.1e-6 of the total; 1.8e-6 with SLAVED_TIME 1e-4) with W alone; with the slip's
 share integrated (the driver's second quadrature) 4.7e-11 (to 0.01 s). pear-membrane, 24
-elements: tau_E = 1.223086e-2 s (1.1e-5 from the spline's 48 spans), e_inf 1.38744045708
-(the FEM statics' prolate at v = 0.8, 24 elements: 1.38744045708), final e 1.38744051339
-(2.3e-8 above the spline's 1.38744049, the stopping rule on each solver's discretisation), identity per body interval 1.1e-5 (slip share <= 7.7e-7),
-92 s; 48 elements: tau_E = 1.223095e-2 s (4.0e-6), e_inf 1.38744043313 (the statics at 48:
-1.38744043313), final e 1.38744048945 (within the spline's printed 1.38744049), identity per
-body interval 1.2e-6 with W alone, 1.1e-7 with the slip's share added (<= 1.2e-6 per
-interval), 355 s (ALE P2/2: 214 s, tau_E 2.9e-3 long). Through
+elements: tau_E = 1.223086e-2 s (1.1e-5 from the spline's 48 spans), e_inf 1.38744045708 (the
+FEM statics' prolate at v = 0.8, 24 elements: 1.38744045708), final e 1.38744051339 (2.3e-8
+above the spline's 1.38744049, the stopping rule on each solver's discretisation), identity per
+body interval 1.1e-5 (slip share <= 7.7e-7), 92 s; 48 elements: tau_E = 1.223095e-2 s (4.0e-6),
+e_inf 1.38744043313 (the statics at 48: 1.38744043313), final e 1.38744048945 (within the
+spline's printed 1.38744049), identity per body interval 1.2e-6 with W alone, 1.1e-7 with the
+slip's share added (<= 1.2e-6 per interval), 355 s (ALE P2/2: 214 s, tau_E 2.9e-3 long). Through
 verification.studies.crosscode.run_case at 24/24 (spline spans / FEM elements):
 pear-membrane-free tau_E 1.04e-4 apart (the spline's own 24/48: 2.4e-5; ALE P2/2 48 %), e
 5.5e-9, shapes 5.7e-5 R0 (the initial slaving's), FEM 135 s; oblate-membrane tau_E 5.9e-5, e
