@@ -108,7 +108,17 @@ E + P_s along Sc (its Hessian there, made positive definite). Derivation notes, 
   (pear-membrane, 24 elements), 5.6e-5 R0 and -1.7e-5 (pear-membrane-free), and on the
   singular oblate-membrane start 4.3e-3 R0 and -3.5e-3 (not converged in 30 steps);
 * the centroid: the slip keeps int z dS (not int s_z dS, the flow's translation column: a
-  rigid shift cancelling the tangential slip's int s_z dS drifted pear-membrane-free by 8 R0/s).
+  rigid shift cancelling the tangential slip's int s_z dS drifted pear-membrane-free by 8 R0/s);
+* the slip's Hessian must be positive definite: on the quenched stomatocytes (c0 = 0.2 -> 0,
+  v = 0.55, 24 elements) K of E + P_s has an eigenvalue -4.6 and the flipped Newton step runs
+  away along it (the initial slaving lowered e by 2.6e-4 in 30 clamped steps and raised W from
+  0.25 to 1.0e3). ``pressure = "P2+slaved+convex"`` raises the spacing weight by decades until
+  K at the initial state is positive definite (:data:`SLAVED_CONVEX_SPACINGS`; 10 there: W
+  0.253, e changed by 2.3e-7); the pears keep weight 1. Measured with it at 24/24 against the
+  spline: verification.studies.crosscode.fem_settings;
+* a non-finite flow (a Newton iterate's overflow in the KKT solve) is raised as
+  FloatingPointError so the implicit step is retried (stomatocyte-membrane at 48 elements ended
+  at t = 0.0747 s on a NaN in Radau's stage solve without it).
 
 Measured (sphere + 0.2 P_2, membrane, volume free, to 0.06 s with outputs every 1e-3 s; the
 spline on this scene: tau_E = 5.616944e-2 tau at 24 spans, 5.616941e-2 at 48, e_inf 1 +
