@@ -105,7 +105,15 @@ def fem_settings(name: str) -> dict:
     FEM stomatocyte "stalled" (residual ratio 4.9e-2 - 5.1e-2 > STALL_RATIO; the FEM statics'
     own minimiser at 24 has 2.4e-2, at 48 1.8e-3), so run_case has no FEM tau_E there (the
     fitted ones above are the summary's relaxation_fit). None meets the 1e-4 / 1e-8 / 1e-4 R0
-    targets at 24. Otherwise the scene's own (material mesh)."""
+    targets at 24. At 48 elements (FEM runs alone, compared offline with crosscode's distance):
+    stomatocyte-membrane finishes (residual ratio 8.1e-3) at t = 0.40 s in 873 s, tau_E
+    0.02515 s, e 1.98383437 (1.4e-7 above its statics), identity 4.5e-6 (8.7e-3 without);
+    stomatocyte-stokes finishes (5.3e-3) at 0.57 s in 1593 s, tau_E 0.05589 s (the spline's 24
+    spans: 0.04977, 12 % off; the FEM's 24: 0.0432), e 1.98383446 (2.6e-7 below the spline's
+    24), shapes 3.8e-3 R0 from the spline's 24 (t = 0.01 s), identity 1.7e-7. The spline at 48
+    spans crawls on both (stokes: t = 0.0157 s after 320 s, steps 3e-5 s, 117 of 190 rejected;
+    its e(0.01 s) 1.98712543 against the FEM's 1.98712306 at 48, 1.98712417 at 24 and the
+    spline's 24 1.98736870). Otherwise the scene's own (material mesh)."""
     from vesicle_common.scenes import load
 
     d = load(name).physics.dissipation
