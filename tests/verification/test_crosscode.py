@@ -81,12 +81,13 @@ def test_a_skipped_pair_is_a_failed_claim_not_a_crash(tmp_path):
     assert out["tables"][-1]["rows"][0][0] == "pear-stokes"
 
 
-def test_membrane_scenes_use_the_slaved_parametrisation_stomatocytes_the_ale_mesh():
+def test_membrane_scenes_use_the_slaved_parametrisation_stomatocytes_the_convex_one():
     full = cc.cases("full")
     for c in full:
         if c["kind"] == "scene" and "membrane" in c["scene"]:
             if c["scene"].startswith("stomatocyte"):
-                assert c["fem_mesh"] == "normal" and c["fem_pressure"] == "P2/2"
+                assert c["fem_mesh"] == "material"
+                assert c["fem_pressure"] == "P2+slaved+convex"
             else:
                 assert c["fem_mesh"] == "material" and c["fem_pressure"] == "P2+slaved"
     assert any(c.get("spline_elements") == 48 for c in full)

@@ -5,8 +5,8 @@ Scene cases: a shipped scene (``vesicle_common/scene_files``) relaxed by
 or ``spline_elements`` spans of the scene's degree and ``fem_elements`` Hermite elements), each
 writing its trajectory to a temporary directory. Under local inextensibility the FEM runs with
 the P2 tension and the slaved parametrisation ("P2+slaved", :func:`fem_settings`; the P2 tension
-alone locks the node distribution, membrane_fem.relaxation), the stomatocytes still with the ALE
-mesh and the coarse P2/2 tension. Levels: "quick"
+alone locks the node distribution, membrane_fem.relaxation), the stomatocytes with
+"P2+slaved+convex" (a stiffer spacing functional in the slip). Levels: "quick"
 the rates only; "default" the rates and :data:`DEFAULT_PAIRS` (pairs that meet the targets at
 about a minute per solver); "full" also every shipped scene at its own resolution and
 :data:`FULL_PAIRS`. A scene the FEM cannot run (ValueError, e.g. stokes without
@@ -82,10 +82,9 @@ def fem_settings(name: str) -> dict:
     pear-membrane-stokes at 24 elements 8.9e-6 in tau and 2.0e-8 in e from the spline's 48
     spans (the spline's own 24 is 4.5e-3 off), at 48 elements 1.2e-6 and 3.9e-9.
 
-    The stomatocytes still return the ALE mesh with P2/2, which failed with NaN
-    (stomatocyte-stokes at t = 0.23 s after 2257 s of wall, stomatocyte-membrane at 0.27 s;
-    tests/verification/test_crosscode.py pins it). Measured with the material mesh and
-    "P2+slaved+convex" instead (the slip's spacing weight raised to 10, where its Hessian is
+    The stomatocytes return the material mesh with "P2+slaved+convex" (since 2026-12-22; the
+    ALE mesh with P2/2 they had failed with NaN: stomatocyte-stokes at t = 0.23 s after 2257 s
+    of wall, stomatocyte-membrane at 0.27 s). Measured with it (the slip's spacing weight raised to 10, where its Hessian is
     positive definite: at weight 1 the quenched stomatocyte's initial slaving ran away, W 0.25
     -> 1.0e3), which finishes where the ALE failed; 2026-12-22 through run_case at 24/24
     (revision d49a714, load 3-8), FEM / spline:
@@ -119,7 +118,7 @@ def fem_settings(name: str) -> dict:
     d = load(name).physics.dissipation
     if "membrane" in d or "stokes" in d:
         if name.startswith("stomatocyte"):
-            return {"fem_mesh": "normal", "fem_pressure": "P2/2"}
+            return {"fem_mesh": "material", "fem_pressure": "P2+slaved+convex"}
         return {"fem_mesh": "material", "fem_pressure": "P2+slaved"}
     return {"fem_mesh": None, "fem_pressure": None}
 
@@ -438,8 +437,12 @@ def summarise(results: list[dict], out: Path) -> dict:
           "distribution and the membrane flows stall above the discrete minimiser; the coarse "
           "P2/2 finishes but keeps slowly relaxing spurious tangential modes (pear-membrane-free "
           "at 24/24: tau_E 48 % off with P2/2, 1.0e-4 with P2+slaved). The slip's share of dE/dt "
-          "is not in W, so the FEM's identity per interval reads up to ~1e-5 there. The "
-          "stomatocyte scenes keep the ALE mesh with P2/2. oblate-membrane starts singular (the "
+          "is integrated by the driver as a second quadrature and counted in the FEM's identity. "
+          "The stomatocytes run with \"P2+slaved+convex\" (the slip's spacing weight raised "
+          "until its Hessian is positive definite at the start; the ALE mesh with P2/2 failed "
+          "with NaN on them); at 24/24 none meets the targets, the spline's 24 spans being the "
+          "unconverged side, and stomatocyte-l2 has no converged relaxation time (its scene "
+          "file). oblate-membrane starts singular (the "
           "dimple cap slides along the axis at no membrane dissipation) and the cap pops out "
           "within 3e-5 s; the driver's collapse rule asks the geometry (no neck or radius of "
           "curvature below 0.1 R0) and both solvers go through. The default pair, oblate-l2 at "
