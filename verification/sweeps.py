@@ -247,7 +247,7 @@ class CaseStore:
         return self.folder / f"{case_key(module_name, case)}.pkl"
 
     def get(self, module_name: str, case: dict):
-        """(result, seconds, record) of a stored successful case of this source, or None."""
+        """(result, seconds) of a stored successful case of this source, or None."""
         p = self.path(module_name, case)
         try:
             with open(p, "rb") as fh:
@@ -259,7 +259,7 @@ class CaseStore:
                 or is_failed(rec.get("result"))):
             return None
         self.taken += 1
-        return rec["result"], rec.get("seconds"), rec
+        return rec["result"], rec.get("seconds")
 
     def put(self, module_name: str, case: dict, result, seconds) -> None:
         """Store one finished case (atomically); a result that cannot be pickled is skipped."""
@@ -307,15 +307,13 @@ class Sweep:
         self.store = store
         #: wall time of each case where it ran (s), filled by :meth:`results`
         self.case_seconds: list[float | None] = [None] * len(self.cases)
-        #: the results taken from the store (index -> result) and which cases they are
+        #: the results taken from the store (case index -> result)
         self._stored: dict[int, dict] = {}
-        self.resumed: list[bool] = [False] * len(self.cases)
         if store is not None and resume:
             for i, c in enumerate(self.cases):
                 hit = store.get(self.module_name, c)
                 if hit is not None:
-                    self._stored[i], self.case_seconds[i], _ = hit
-                    self.resumed[i] = True
+                    self._stored[i], self.case_seconds[i] = hit
         #: cases submitted again after Dask cancelled them (:data:`RESUBMISSIONS`)
         self.resubmitted = 0
         #: the indices of the cases that run
@@ -326,8 +324,13 @@ class Sweep:
             self.futures = [client.submit(_timed, self.module_name, self.cases[i], raise_errors,
                                           pure=False) for i in self.to_run]
 
+    @property
+    def resumed(self) -> list[bool]:
+        """For each case: True if its result was taken from the store."""
+        return [i in self._stored for i in range(len(self.cases))]
+
     def _keep(self, i, res, seconds):
-        if self.store is not None and seconds is not None:
+        if self.store is not None:
             self.store.put(self.module_name, self.cases[i], res, seconds)
 
     def results(self) -> list[dict]:

@@ -1,4 +1,4 @@
-"""Scene texts shared by the test suites of both solvers (in the spirit of ``numpy.testing``)."""
+"""Scene texts and a toy model shared by the test suites (in the spirit of ``numpy.testing``)."""
 from __future__ import annotations
 
 #: a sphere plus amplitude P_2 in SI units, volume free; format keys: name, diss (one
@@ -35,3 +35,34 @@ def mode_scene(diss: str, until: float, every: float, amp: float, n: int,
     ``[discretization] mesh``, default the scene default)."""
     return MODE_SCENE.format(name=name or f"mode-{diss}", diss=diss, until=until, every=every,
                              amp=amp, n=n, mesh="" if mesh is None else f'mesh = "{mesh}"\n')
+
+
+class EllipseToy:
+    """The geometry of the driver tests' toy models: y = (A, B, ...), the meridian of the
+    ellipse r = A sin(theta), z = -B cos(theta), at rest at A = B = 1. Subclasses give
+    ``y0``, ``velocity`` and ``observe`` (the driver's model interface,
+    :mod:`vesicle_common.driver`)."""
+
+    solver = "toy"
+    resolution = {"elements": 0}
+    info = {}
+
+    def project(self, y):
+        return y, (0.0, float("nan"))
+
+    def stationarity_residual(self, y):
+        import numpy as np
+
+        return float(np.hypot(y[0] - 1, y[1] - 1))
+
+    def classify(self, y):
+        return "prolate" if y[1] > y[0] else "oblate"
+
+    def meridian(self, y, m):
+        import numpy as np
+
+        th = np.linspace(0, np.pi, m)
+        return y[0] * np.sin(th), -y[1] * np.cos(th)
+
+    def arrays(self):
+        return {}

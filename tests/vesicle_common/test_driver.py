@@ -8,6 +8,7 @@ import pytest
 
 from vesicle_common import checkpoint, driver
 from vesicle_common import scenes as Sc
+from vesicle_common.testing import EllipseToy
 
 SCENE = """
 name = "toy"
@@ -27,7 +28,7 @@ every = 0.003
 FLASH_WIDTH = 1e-6
 
 
-class Toy:
+class Toy(EllipseToy):
     """y = (A, B): meridian r = A sin(theta), z = -B cos(theta). ``mode``: "decay" (A, B relax
     to 1 exponentially, A' = 1 - A, B' = 1 - B), "shrink" (A' = -1: r < 0 after t = A0), "nan"
     / "raise" (as shrink, but the velocity is NaN / raises once A < 0.5), "fold" (as shrink, but
@@ -37,10 +38,6 @@ class Toy:
     B, c), c' = 1: B jumps by 0.3 around c = 0.5 at the Lorentzian rate
     0.3 (w / pi) / ((c - 0.5)^2 + w^2), w = 1e-6 tau: a fast regular event, the ellipse stays
     smooth). ``interrupt_at``: raise KeyboardInterrupt at that velocity call."""
-
-    solver = "toy"
-    resolution = {"elements": 0}
-    info = {}
 
     def __init__(self, mode="decay", y0=(1.6, 0.7), interrupt_at=None):
         self.mode, self.y0, self.calls, self.interrupt_at = mode, np.array(y0, float), 0, \
@@ -66,20 +63,11 @@ class Toy:
                 raise np.linalg.LinAlgError("singular matrix")
         return v, 0.5 * v @ v
 
-    def project(self, y):
-        return y, (0.0, np.nan)
-
     def observe(self, y):
         v = self.velocity(y)[0] if self.mode == "decay" else np.array([-1.0, 0.0])
         self.calls -= self.mode == "decay"  # observation is not a step's evaluation
         return {"e": 1.0 + 0.5 * ((y[0] - 1) ** 2 + (y[1] - 1) ** 2), "W": 0.5 * v @ v,
                 "area_error": 0.0, "volume_error": 0.0, "reduced_volume": 1.0}
-
-    def stationarity_residual(self, y):
-        return float(np.hypot(y[0] - 1, y[1] - 1))
-
-    def classify(self, y):
-        return "prolate" if y[1] > y[0] else "oblate"
 
     def meridian(self, y, m):
         th = np.linspace(0, np.pi, m)
@@ -89,10 +77,7 @@ class Toy:
         if self.mode == "blowup":  # an equatorial neck of radius 0.7 A / B
             pinch = 1.0 - (1.0 - 0.7 / y[1]) * np.exp(-(((th - 0.5 * np.pi) / 0.35) ** 2))
             return y[0] * np.sin(th) * pinch, -y[0] * np.cos(th)
-        return y[0] * np.sin(th), -y[1] * np.cos(th)
-
-    def arrays(self):
-        return {}
+        return super().meridian(y, m)
 
 
 @pytest.fixture(autouse=True)

@@ -9,6 +9,7 @@ import pytest
 
 from vesicle_common import driver
 from vesicle_common import scenes as Sc
+from vesicle_common.testing import EllipseToy
 
 SCENE = """
 name = "toy-slip"
@@ -24,7 +25,7 @@ every = 0.003
 """
 
 
-class SlipToy:
+class SlipToy(EllipseToy):
     """y = (A, B), the ellipse r = A sin(theta), z = -B cos(theta); A' = 1 - A, B' = 1 - B and
     e = E / 8 pi = 1 + ((A - 1)^2 + (B - 1)^2) / 2, so de/dt = -(A')^2 - (B')^2. ``slip``:
     W = 4 pi (A')^2 is the physical part, W_slip = 4 pi (B')^2 the slip's (dE/dt = -2 W -
@@ -32,10 +33,6 @@ class SlipToy:
     model reports W_slip = None (W the whole), "absent" no W_slip key. ``fast``: with the
     velocity_slip method (else the driver takes W_slip from observe). ``interrupt_at``: raise
     KeyboardInterrupt at that evaluation of the flow."""
-
-    solver = "toy"
-    resolution = {"elements": 0}
-    info = {}
 
     def __init__(self, slip="split", fast=True, interrupt_at=None):
         self.slip, self.calls, self.interrupt_at = slip, 0, interrupt_at
@@ -62,9 +59,6 @@ class SlipToy:
                 raise KeyboardInterrupt
         return self._rates(y)[:2]
 
-    def project(self, y):
-        return y, (0.0, np.nan)
-
     def observe(self, y):
         v, W, Ws = self._rates(y)
         o = {"e": 1.0 + 0.5 * ((y[0] - 1) ** 2 + (y[1] - 1) ** 2), "W": W, "area_error": 0.0,
@@ -72,19 +66,6 @@ class SlipToy:
         if self.slip != "absent":
             o["W_slip"] = Ws
         return o
-
-    def stationarity_residual(self, y):
-        return float(np.hypot(y[0] - 1, y[1] - 1))
-
-    def classify(self, y):
-        return "prolate" if y[1] > y[0] else "oblate"
-
-    def meridian(self, y, m):
-        th = np.linspace(0, np.pi, m)
-        return y[0] * np.sin(th), -y[1] * np.cos(th)
-
-    def arrays(self):
-        return {}
 
 
 @pytest.fixture(autouse=True)
