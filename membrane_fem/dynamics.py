@@ -428,19 +428,55 @@ def _modes(dissipation=("l2",), tension=0.0, lmax=8, elements=None, degree=None,
 
 # --- equilibria -------------------------------------------------------------------------------
 
-def equilibrium_modes(state, dissipation, elements: int, viscosities: dict, samples: int = 2000):
+#: the tension space of :func:`equilibrium_modes` under local inextensibility: P2 on element
+#: pairs (:class:`membrane_fem.constraints.CoarsePressureSpace`). The P2 tension on the
+#: velocity's own elements locks at the stomatocyte's neck (measured 2026-12-22, slowest shape
+#: rate of stomatocyte-membrane, P2 / P2/2 / spline of degree 5: 1.057474 / 1.024701 / 1.024995
+#: at 64 elements, 1.037605 / 1.024622 / 1.024591 at 96, 1.031029 / 1.024565 / 1.024574 at 128:
+#: P2 approaches from above like h^2.3, P2/2 scatters by about 1e-4 around the spline's limit);
+#: the prolate's rates agree to 4e-6 with either space at 64
+END_PRESSURE = "P2/2"
+
+
+def stretch(curve: HermiteCurve, x: np.ndarray, vecs: np.ndarray) -> np.ndarray:
+    """(k,) relative local area change of each velocity column of ``vecs`` (ndof, k) on the
+    curve x: ||div_s V||_L2(S) / ||V||_L2(S) (1/R0). Zero for a locally inextensible motion;
+    a discrete inextensibility tested only against a tension space leaves the part orthogonal
+    to it."""
+    tab = Tabulation(curve)
+    q = curve.jet(x)
+    r, dr, dz = q[0], q[1], q[4]
+    dS = 2.0 * np.pi * r * np.sqrt(dr * dr + dz * dz)  # per unit u
+    qd = np.einsum("sjeq,jek->seqk", tab.phi, vecs[tab.dofs])  # velocity jets
+    div = np.einsum("seq,seqk->eqk", dis.divergence_weights(q), qd) / dS[..., None]
+    w = (dS * tab.dx)[..., None]
+    num = np.sum(div * div * w, axis=(0, 1))
+    den = np.sum((qd[0] ** 2 + qd[3] ** 2) * w, axis=(0, 1))
+    return np.sqrt(num / np.maximum(den, 1e-300))
+
+
+def equilibrium_modes(state, dissipation, elements: int, viscosities: dict, samples: int = 2000,
+                      pressure: str | None = None):
     """Linearised flow at the equilibrium ``state`` = (reduced_volume, c0, branch) on
-    ``elements`` Hermite elements (the P2 tension): the statics result, the generalised
-    eigenvalues gamma of Z^T K Z x = gamma Z^T D Z x (ascending; K the Hessian of
-    E + sigma S - p V with the statics' multipliers, D and Z those of :class:`FlowOperator`,
-    ``viscosities`` the mu_hat, mu, mu_b) and each eigenvector's normal share (``samples``
-    Gauss points, :func:`_normal_legendre`). Only c0 = 0 (the energy's Hessian form has no c0);
-    RuntimeError if the statics did not converge. As spline_ref.dynamics.equilibrium_modes."""
+    ``elements`` Hermite elements: the statics result, the generalised eigenvalues gamma of
+    Z^T K Z x = gamma Z^T D Z x (ascending; K the Hessian of E + sigma S - p V with the statics'
+    multipliers, D and Z those of :class:`FlowOperator`, ``viscosities`` the mu_hat, mu, mu_b),
+    each eigenvector's normal share (``samples`` Gauss points, :func:`_normal_legendre`) and
+    its :func:`stretch`. Under local inextensibility the tension space is ``pressure``
+    (:data:`PRESSURE_SPACES` or "P2/k", P2 on macro elements of k; default
+    :data:`END_PRESSURE`). Only c0 = 0 (the energy's Hessian form has no c0); RuntimeError if
+    the statics did not converge. As spline_ref.dynamics.equilibrium_modes."""
+    from membrane_fem.constraints import CoarsePressureSpace
     from membrane_fem.statics import equilibrium
 
     v, c0, branch = state
     if c0 != 0.0:
         raise ValueError("equilibrium_modes: end states with c0 != 0 are not built")
+    pressure = END_PRESSURE if pressure is None else str(pressure)
+    coarse = pressure.startswith("P2/")
+    if coarse and not pressure[3:].isdigit():
+        raise ValueError(f"unknown tension space {pressure!r}; choose one of "
+                         f"{', '.join(PRESSURE_SPACES)} or P2/k")
     with threadpool_limits(limits=1, user_api="blas"):
         res = equilibrium(v, c0, branch, elements)
         if not res.converged:
@@ -451,7 +487,9 @@ def equilibrium_modes(state, dissipation, elements: int, viscosities: dict, samp
         K = (fn.hessian(curve, x, "energy") + res.tension * fn.hessian(curve, x, "area")
              - res.pressure * fn.hessian(curve, x, "volume")).toarray()[np.ix_(fr, fr)]
         op = FlowOperator(curve, Flow(dissipation=tuple(dissipation), c0=c0, volume=True,
-                                      **viscosities))
+                                      pressure="P2" if coarse else pressure, **viscosities))
+        if coarse and op.pressure is not None:
+            op.pressure = CoarsePressureSpace(curve, int(pressure[3:]))
         D = op.damping(x)[np.ix_(fr, fr)]
         L, _ = op.constraints(x)
         Z = sla.null_space(L[fr].T, rcond=1e-10)
@@ -460,4 +498,5 @@ def equilibrium_modes(state, dissipation, elements: int, viscosities: dict, samp
         full = np.zeros((curve.ndof, vec.shape[1]))
         full[fr] = Z @ vec
         _, share = _normal_legendre(curve, x, full, 2, npts=samples)
-    return res, gam, share
+        st = stretch(curve, x, full)
+    return res, gam, share, st

@@ -601,10 +601,10 @@ def equilibrium_modes(state, dissipation, elements: int, degree: int, viscositie
     result, the generalised eigenvalues gamma of Z^T K Z x = gamma Z^T D Z x (ascending; K the
     Hessian of E + sigma S - p V with the statics' multipliers, D = :func:`flow_damping` and the
     admissible velocities Z of :func:`flow_constraints` with the volume, ``viscosities`` the
-    mu_hat, mu, mu_b of the flow) and each eigenvector's normal share
-    int (v.n)^2 dS / int |v|^2 dS. RuntimeError if the statics did not converge. The cross-code
-    end-state cases and the crossover study use it (membrane_fem.dynamics.equilibrium_modes is
-    the FEM's)."""
+    mu_hat, mu, mu_b of the flow), each eigenvector's normal share
+    int (v.n)^2 dS / int |v|^2 dS and its :func:`stretch`. RuntimeError if the statics did not
+    converge. The cross-code end-state cases and the crossover study use it
+    (membrane_fem.dynamics.equilibrium_modes is the FEM's)."""
     from .statics import equilibrium
 
     v, c0, branch = state
@@ -625,4 +625,23 @@ def equilibrium_modes(state, dissipation, elements: int, degree: int, viscositie
         V = Z @ X
         Dn, Da = damping(g, ("l2",), mu_tilde=0.0), damping(g, ("l2",), mu_tilde=1.0)
         share = np.einsum("ik,ij,jk->k", V, Dn, V) / np.einsum("ik,ij,jk->k", V, Da, V)
-    return res, gam, share
+        st = stretch(g, V)
+    return res, gam, share, st
+
+
+def stretch(geom: Geometry, V: np.ndarray) -> np.ndarray:
+    """(k,) relative local area change of each velocity column of ``V`` (2n, k) on the curve of
+    ``geom``: ||div_s v||_L2(S) / ||v||_L2(S) (1/R0), div_s v = rdot/r + (r' rdot' + z' zdot')/a^2.
+    Zero for a locally inextensible motion; the inextensibility tested only against the
+    (coarsened) pressure space leaves the part orthogonal to it."""
+    basis = geom.basis
+    V = np.asarray(V, dtype=float).reshape(2, basis.n, -1)
+    # jets of every column: (coordinate, derivative, element, quadrature point, column)
+    d = np.einsum("deqj,cejk->cdeqk", basis.N[:2], V[:, basis.conn])
+    rd, zd, rd1, zd1 = d[0, 0], d[1, 0], d[0, 1], d[1, 1]
+    div = (rd / geom.r[..., None]
+           + (geom.r1[..., None] * rd1 + geom.z1[..., None] * zd1) / (geom.a**2)[..., None])
+    w = geom.dS[..., None]
+    num = np.sum(div * div * w, axis=(0, 1))
+    den = np.sum((rd * rd + zd * zd) * w, axis=(0, 1))
+    return np.sqrt(num / np.maximum(den, 1e-300))

@@ -89,3 +89,44 @@ def test_modes_input_errors():
         modes(("stokes", "stokes"))
     with pytest.raises(ValueError):
         modes(("l2",), lmax=8, elements=4)
+
+
+def test_stretch_of_a_dilation_and_a_translation(prolate):
+    """stretch = ||div_s V|| / ||V||: the dilation V = X has div_s V = 2 everywhere (its norm
+    from the shape's own jet), a translation along z none."""
+    from membrane_fem.dynamics import stretch
+
+    curve, x = prolate
+    q = curve.jet(x)
+    dS = 2.0 * np.pi * q[0] * np.hypot(q[1], q[4]) * curve.basis.dx
+    expected = 2.0 * np.sqrt(dS.sum() / np.sum((q[0] ** 2 + q[3] ** 2) * dS))
+    shift = np.zeros(curve.ndof)
+    shift[curve.z_value] = 1.0
+    got = stretch(curve, x, np.column_stack([x, shift]))
+    assert got[0] == pytest.approx(expected, rel=1e-12)
+    assert got[1] < 1e-13
+
+
+def test_end_state_modes_tell_shape_modes_from_stretching_modes():
+    """At the stomatocyte (stomatocyte-membrane's end state, 64 elements) the P2 tension on
+    element pairs admits weakly divergence-free stretching modes below the slowest shape mode,
+    one with a normal share above 0.3; their local area change is three orders of magnitude
+    above the shape mode's (measured 74 and 182 against 3.5e-2), and the shape mode's rate is
+    the spline's (1.024995 at 64 spans) to 2.9e-4, where the P2 tension on every element gives
+    1.0575 (locking)."""
+    from membrane_fem.dynamics import equilibrium_modes
+
+    visc = {"mu_hat": 1.0, "mu": 1.0, "mu_b": 1.0}
+    _, gam, share, st = equilibrium_modes((0.55, 0.0, "stomatocyte"), ("membrane",), 64, visc)
+    shape = [i for i in np.argsort(gam) if share[i] >= 0.3 and gam[i] > 1e-3 and st[i] < 1.0]
+    stretching = [i for i in np.argsort(gam) if gam[i] > 1e-3 and st[i] > 10.0]
+    g1 = gam[shape[0]]
+    assert st[shape[0]] < 0.1
+    assert any(gam[i] < g1 and share[i] >= 0.3 for i in stretching)
+    assert abs(g1 / 1.024995 - 1.0) < 5e-4
+    _, gam2, share2, st2 = equilibrium_modes((0.55, 0.0, "stomatocyte"), ("membrane",), 64,
+                                             visc, pressure="P2")
+    locked = [i for i in np.argsort(gam2) if share2[i] >= 0.3 and gam2[i] > 1e-3]
+    assert gam2[locked[0]] / g1 - 1.0 > 0.02 and st2[locked[0]] < 1e-2
+    with pytest.raises(ValueError, match="tension space"):
+        equilibrium_modes((0.55, 0.0, "stomatocyte"), ("membrane",), 64, visc, pressure="P2/x")

@@ -287,3 +287,16 @@ def test_modes_with_scene_material_in_si():
              + 4 * m.membrane_viscosity * m.radius**2 * (l - 1) * (l + 2) / (l * (l + 1)))
         assert abs(d["rates_si"][str(l)] / (K / D) - 1) < 1e-6
     assert d["time_unit_s"] == sc.viscous_time()
+
+
+def test_stretch_of_a_dilation_and_a_translation():
+    """stretch = ||div_s v|| / ||v||: v = X (the control points as velocity) has div_s v = 2
+    everywhere (its norm from the curve's own geometry), a translation along z none."""
+    basis = SplineBasis(12, 4)
+    P = wobbly_curve(basis)
+    g = Geometry(basis, P)
+    expected = 2.0 * np.sqrt(g.dS.sum() / np.sum((g.r**2 + g.z**2) * g.dS))
+    shift = np.concatenate([np.zeros(basis.n), np.ones(basis.n)])
+    got = Dy.stretch(g, np.column_stack([P, shift]))
+    assert got[0] == pytest.approx(expected, rel=1e-12)
+    assert got[1] < 1e-13

@@ -180,29 +180,40 @@ def test_end_states_of_the_shipped_scenes():
     assert not [c for c in cc.cases("quick") if c["kind"] == "linear"]
 
 
-@pytest.mark.parametrize("scene", ["pear-membrane-stokes", "stomatocyte-l2"])
-def test_end_state_rates_of_the_two_solvers_agree(scene):
-    """The slowest shape modes of the linearised flow at the end state, both solvers at 64
-    elements: measured differences in gamma_1 4.6e-6 (prolate, membrane + stokes) and 6.8e-5
-    (stomatocyte, l2; 8.6e-7 at 96); the claim's tolerance is the issue's 1e-4. The second mode
-    agrees as well, and tau_E is tau / (2 gamma_1)."""
-    r = cc.run_case({"kind": "linear", "scene": scene, "elements": 64})
+@pytest.mark.parametrize("scene,elements", [("pear-membrane-stokes", 64), ("stomatocyte-l2", 64),
+                                            ("stomatocyte-membrane", 112)])
+def test_end_state_rates_of_the_two_solvers_agree(scene, elements):
+    """The slowest shape modes of the linearised flow at the end state, both solvers at the same
+    number of elements: measured differences in gamma_1 4.6e-6 (prolate, membrane + stokes, 64),
+    6.8e-5 (stomatocyte, l2, 64; 8.6e-7 at 96) and 3.3e-5 (stomatocyte, membrane, 112, the FEM
+    with the P2 tension on element pairs); the claim's tolerance is the issue's 1e-4. The second
+    mode agrees as well, and tau_E is tau / (2 gamma_1)."""
+    r = cc.run_case({"kind": "linear", "scene": scene, "elements": elements})
     assert r["difference"] < 1e-4 and r["difference_second"] < 1e-4
     sp = r["spline"]
     assert sp["tau_E_s"] == pytest.approx(0.5 * r["time_unit_s"] / sp["rates"][0], rel=1e-12)
     assert all(s >= cc.LINEAR_SHARE for s in sp["shares"] + r["fem"]["shares"])
+    local = scene != "stomatocyte-l2"
+    assert r["fem"]["pressure_space"] == ("P2/2" if local else None)
+    if local:
+        assert all(s < cc.LINEAR_STRETCH for s in sp["stretches"] + r["fem"]["stretches"])
 
 
 @pytest.mark.slow
-def test_fem_stomatocyte_rate_under_membrane_viscosity_converges_from_above():
-    """Under local inextensibility at the stomatocyte the FEM's (P2) slowest rate lies above the
-    spline's and approaches it slowly (measured gamma_1 at 32 / 64 elements: FEM 1.6128 /
-    1.0575, spline 1.0970 / 1.0250; 96: 1.0376 / 1.0246): the FEM's discretisation, not the
-    flow, keeps stomatocyte-membrane from the tau target at affordable resolutions."""
-    coarse = cc.run_case({"kind": "linear", "scene": "stomatocyte-membrane", "elements": 32})
-    fine = cc.run_case({"kind": "linear", "scene": "stomatocyte-membrane", "elements": 64})
+def test_fem_stomatocyte_rate_with_the_p2_tension_locks():
+    """Under local inextensibility at the stomatocyte the FEM's rate with the P2 tension on every
+    element (the tension of its runs) lies above the spline's and approaches it slowly
+    (measured gamma_1 at 48 / 64 elements: FEM 1.0950 / 1.0575, spline 1.0320 / 1.0250, the
+    difference falling like h^2.3; 128: 1.0310 / 1.02457), the P2 tension on element pairs does
+    not (1.02470 at 64). (At 32 elements the shape and stretching modes mix: LINEAR_STRETCH.)"""
+    coarse = cc.run_case({"kind": "linear", "scene": "stomatocyte-membrane", "elements": 48,
+                          "fem_pressure": "P2"})
+    fine = cc.run_case({"kind": "linear", "scene": "stomatocyte-membrane", "elements": 64,
+                        "fem_pressure": "P2"})
+    pairs = cc.run_case({"kind": "linear", "scene": "stomatocyte-membrane", "elements": 64})
     assert fine["fem"]["rates"][0] > fine["spline"]["rates"][0]
-    assert fine["difference"] < 0.2 * coarse["difference"]
+    assert fine["difference"] < 0.6 * coarse["difference"]
+    assert fine["difference"] > 0.02 and pairs["difference"] < 5e-4
     assert abs(fine["spline"]["rates"][0] / coarse["spline"]["rates"][0] - 1) < 0.1
 
 

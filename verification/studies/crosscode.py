@@ -31,10 +31,15 @@ elements, :data:`LINEAR_ELEMENTS`) and compare the slowest shape mode's rate gam
 1e-4, the tau target): tau_E = tau / (2 gamma_1) is the relaxation time of the exponential tail
 every run of the scene ends in, whatever its stopping rule or any slow drift of its
 parametrisation (``equilibrium_modes`` of spline_ref.dynamics and membrane_fem.dynamics).
-Measured 2026-12-22 at 64 elements: the prolate (pear scenes) 5.7e-7 (l2) and 4.6e-6
-(membrane, stokes, both); the stomatocyte 6.8e-5 (l2; 8.6e-7 at 96), but 2.8e-2 to 3.2e-2 under local inextensibility, where
-the FEM's P2 rate converges from above at about h^2.3 (membrane gamma_1: FEM 1.6128, 1.0950,
-1.0575, 1.0376 at 32, 48, 64, 96 elements; spline 1.0970, 1.0320, 1.0250, 1.0246).
+Under local inextensibility the FEM linearises with the P2 tension on element pairs
+(membrane_fem.dynamics.END_PRESSURE): the P2 tension of its runs locks at the stomatocyte's
+neck (gamma_1 of stomatocyte-membrane 1.0575 at 64 elements, 1.0310 at 128, approaching the
+spline's 1.02457 from above like h^2.3), and the shape modes are told from the stretching modes
+the unlocked spaces admit by their local area change (:data:`LINEAR_STRETCH`). Measured
+2026-12-22 (spline / FEM P2/2 differences in gamma_1): the prolate (pear scenes) 5.7e-7 (l2,
+64) and 1e-6 to 8e-6 (membrane, stokes, both; 64 and 112); the stomatocyte 8.6e-7 (l2, 96),
+under local inextensibility 2.9e-4, 3.0e-5, 3.3e-5, 8.7e-6 (membrane at 64, 96, 112, 128) and
+1.4e-4, 2.1e-5 (membrane + stokes at 96, 112).
 
 Targets (issue 7): tau to 1e-4 relative, e to 1e-8, distance below 1e-4 R0. Rate cases: the
 linearised sphere rates l = 2..8 of both solvers at their default resolutions, max relative
@@ -259,9 +264,24 @@ def _rates_case(case):
 #: (stokes: no translation constraint) a rate of 1e-10 / tau and below
 LINEAR_SHARE = 0.3
 LINEAR_FLOOR = 1e-3
+#: under local inextensibility, also a relative local area change (the solvers' ``stretch``,
+#: ||div_s v|| / ||v||) below this (1/R0): the tension spaces that do not lock (the spline's
+#: coarsened one, the FEM's P2/2) test the inextensibility against fewer functions than the
+#: velocity has tangential DOFs, which leaves weakly divergence-free stretching modes. Measured
+#: (2026-12-22, stomatocyte-membrane at 64 elements): the slow shape modes 1.1e-1 (spline),
+#: 3.5e-2 (FEM P2/2), 7.9e-4 (FEM P2); the stretching modes 19 (spline, share 0.24) and 74 to
+#: 182 (FEM P2/2: from 0.68 / tau, one with share 0.32, which the share alone lets through);
+#: at 48 elements 0.14 / 0.07 against 16 and above; at 32 the two kinds mix (the spline's shape
+#: mode 1.04, the FEM's 0.42 beside a mode of share 0.41 and stretch 5.6): the filter needs 48
+#: elements at the stomatocyte. At the prolate (112): shape modes below 1e-4 (spline) and 0.41
+#: (FEM P2/2, stokes alone, whose bulk damping resists stretching weakly)
+LINEAR_STRETCH = 1.0
 #: resolutions (spline spans of the scene's degree = FEM Hermite elements) of the end-state
-#: cases; quick: none
-LINEAR_ELEMENTS = {"default": (64,), "full": (48, 64, 96)}
+#: cases; quick: none. The FEM's rates at the stomatocyte scatter by about 1e-4 from 64 to 128
+#: elements (the FEM's END_PRESSURE comment), the spline's converge monotonically (membrane
+#: 1.024995, 1.024591, 1.024577, 1.024574 at 64, 96, 112, 128 spans); 112 is the coarsest of
+#: these at which every scene meets the target (measured differences at 96: up to 1.4e-4)
+LINEAR_ELEMENTS = {"default": (112,), "full": (64, 96, 112, 128)}
 #: the quenched pear (c0 3 -> 0 at v = 0.8) relaxes to the prolate (the runs' final_branch)
 END_BRANCH = {"pear": "prolate"}
 
@@ -280,16 +300,21 @@ def end_state(name: str):
     return float(sc.initial.reduced_volume), float(sc.physics.c0), END_BRANCH.get(b, b)
 
 
-def _shape_modes(gam, share, count=4):
-    """The slowest ``count`` shape modes: (rates, shares) sorted, filtered by LINEAR_SHARE and
-    LINEAR_FLOOR."""
-    order = [i for i in np.argsort(gam) if share[i] >= LINEAR_SHARE and gam[i] > LINEAR_FLOOR]
-    return [float(gam[i]) for i in order[:count]], [float(share[i]) for i in order[:count]]
+def _shape_modes(gam, share, stretch, local, count=4):
+    """The slowest ``count`` shape modes: (rates, shares, stretches) sorted, filtered by
+    LINEAR_SHARE, LINEAR_FLOOR and, with ``local`` inextensibility, LINEAR_STRETCH."""
+    order = [i for i in np.argsort(gam) if share[i] >= LINEAR_SHARE and gam[i] > LINEAR_FLOOR
+             and (not local or stretch[i] < LINEAR_STRETCH)]
+    pick = order[:count]
+    return ([float(gam[i]) for i in pick], [float(share[i]) for i in pick],
+            [float(stretch[i]) for i in pick])
 
 
 def _linear_case(case):
     """Both solvers' slowest shape modes at the scene's end state (module doc; each solver's
-    ``dynamics.equilibrium_modes``)."""
+    ``dynamics.equilibrium_modes``; the FEM's tension space ``case["fem_pressure"]``, default
+    its END_PRESSURE)."""
+    from membrane_fem.dynamics import END_PRESSURE
     from membrane_fem.dynamics import equilibrium_modes as fem_modes
     from membrane_fem.relaxation import reduced_viscosities
     from spline_ref.dynamics import equilibrium_modes as spline_modes
@@ -298,6 +323,8 @@ def _linear_case(case):
     sc = load(case["scene"])
     state = end_state(case["scene"])
     d, n = tuple(sc.physics.dissipation), int(case["elements"])
+    local = "membrane" in d or "stokes" in d
+    pressure = case.get("fem_pressure") or END_PRESSURE
     visc = reduced_viscosities(sc)
     unit = sc.viscous_time()
     out = {**case, "end_state": {"reduced_volume": state[0], "c0": state[1], "branch": state[2]},
@@ -305,14 +332,16 @@ def _linear_case(case):
     for side in ("spline", "fem"):
         t0 = time.perf_counter()
         if side == "spline":
-            res, gam, share = spline_modes(state, d, n, sc.discretization.degree, visc)
+            res, gam, share, st = spline_modes(state, d, n, sc.discretization.degree, visc)
         else:
-            res, gam, share = fem_modes(state, d, n, visc)
-        rates, shares = _shape_modes(gam, share)
+            res, gam, share, st = fem_modes(state, d, n, visc, pressure=pressure)
+        rates, shares, stretches = _shape_modes(gam, share, st, local)
         out["seconds"][side] = time.perf_counter() - t0
         out[side] = {"energy": float(res.energy), "rates": rates, "shares": shares,
+                     "stretches": stretches,
                      "tau_E_s": 0.5 * unit / rates[0] if rates else None,
                      "elements": n, "degree": sc.discretization.degree if side == "spline" else 3}
+    out["fem"]["pressure_space"] = pressure if local else None
     gs, gf = out["spline"]["rates"], out["fem"]["rates"]
     out["difference"] = abs(gf[0] / gs[0] - 1.0) if gs and gf else None
     out["difference_second"] = abs(gf[1] / gs[1] - 1.0) if len(gs) > 1 and len(gf) > 1 else None
@@ -534,6 +563,7 @@ def summarise(results: list[dict], out: Path) -> dict:
             st = r["end_state"]
             lrows.append([r["scene"], f"{st['branch']} v={st['reduced_volume']:g}",
                           "+".join(r["dissipation"]), r["elements"],
+                          fe.get("pressure_space") or "-",
                           _fmt(sp["rates"][0] if sp["rates"] else None, "{:.7g}"),
                           _fmt(fe["rates"][0] if fe["rates"] else None, "{:.7g}"),
                           _fmt(r["difference"]),
@@ -555,11 +585,12 @@ def summarise(results: list[dict], out: Path) -> dict:
                                   "modes of the linearised flow, gamma in 1/tau (the scene's "
                                   "time unit; amplitude rate), both solvers at the same number "
                                   "of elements (spline spans of the scene's degree, FEM cubic "
-                                  "Hermite with the P2 tension), their relative difference, and "
+                                  "Hermite; under local inextensibility the FEM's tension "
+                                  "space is given), their relative difference, and "
                                   "tau_E = tau / (2 gamma_1) [s], the time the excess energy's "
                                   "exponential tail approaches; wall times [s]",
                        "columns": ["scene", "end state", "dissipation", "elements",
-                                   "spline gamma_1", "fem gamma_1", "|dgamma_1|/gamma_1",
+                                   "fem tension", "spline gamma_1", "fem gamma_1", "|dgamma_1|/gamma_1",
                                    "spline gamma_2", "|dgamma_2|/gamma_2", "spline tau_E [s]",
                                    "fem tau_E [s]", "spline s", "fem s"],
                        "rows": lrows})
@@ -600,7 +631,10 @@ def summarise(results: list[dict], out: Path) -> dict:
                  " The end-state table linearises each constant-volume scene's flow at the "
                  "equilibrium it relaxes to (both solvers' statics, Hessians, damping and "
                  "constraints; shape modes are eigenvectors with a normal share of at least "
-                 f"{LINEAR_SHARE:g} and a rate above {LINEAR_FLOOR:g} / tau): its slowest rate "
+                 f"{LINEAR_SHARE:g}, a rate above {LINEAR_FLOOR:g} / tau and, under local "
+                 f"inextensibility, a relative local area change below {LINEAR_STRETCH:g} / R0; "
+                 "the FEM with the P2 tension on element pairs, as the P2 tension of its runs "
+                 "locks at the stomatocyte's neck): its slowest rate "
                  "sets the relaxation time of the exponential tail, independently of where a "
                  "run stops and of any slow drift of a run's parametrisation, which the fitted "
                  "tau_E of the trajectories measures instead when it dominates the fit window "
