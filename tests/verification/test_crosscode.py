@@ -197,6 +197,11 @@ def test_end_state_rates_of_the_two_solvers_agree(scene, elements):
     assert r["fem"]["pressure_space"] == ("P2/2" if local else None)
     if local:
         assert all(s < cc.LINEAR_STRETCH for s in sp["stretches"] + r["fem"]["stretches"])
+        # the stretching modes slower than the shape mode (measured at the stomatocyte, 112:
+        # spline 22 from 9.6e-3 / tau, FEM 7 from 9.2e-3): counted, all below gamma_1
+        for side in (sp, r["fem"]):
+            k, slowest = side["slow_stretching"], side["slowest_stretching"]
+            assert (k == 0 and slowest is None) or 0 < slowest < side["rates"][0]
 
 
 @pytest.mark.slow

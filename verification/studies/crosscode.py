@@ -77,7 +77,18 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: 354 s; stomatocyte-membrane 48/48 shape distance 6.3e-5 R0, e 1.6e-7 apart, tau_E 0.93
 #: apart, 63 s / 602 s. At 64/64 stomatocyte-l2's shapes agree to 7.7e-6 R0 over the first
 #: 2 ms and to 2.1e-5 aligned over the run, but the raw distance grows to 1.9e-4 after 3 ms as
-#: the two parametrisation drifts move the shape along the axis differently (60 s / 1045 s)
+#: the two parametrisation drifts move the shape along the axis differently (60 s / 1045 s).
+#: Why the stomatocyte-membrane tau_E and e miss (measured 2026-12-22): the spline's run ends
+#: in a slow tail, not in the shape mode's decay. Its excess energy over the reference
+#: equilibrium falls with the shape mode to 2.5e-6 (48 spans) / 1.2e-6 (64) at t = 0.25 s and
+#: then e-folds in about 0.4 s instead of tau_E = 0.024 s, so the energy_tol stop ends it
+#: 3.2e-7 / 2.2e-7 above (its statics: 5.7e-8 / 1.9e-9 above) with fitted tau_E 0.36 / 0.16 s.
+#: The tail is the stretching modes of its coarsened tension (the end-state table's "slower
+#: stretching": 12 modes from 0.018 / tau at 64 spans, 22 from 0.0096 / tau at 112; normal
+#: shares below 0.1), which the quench excites at the neck. The FEM's runs at 48 (P2+slaved,
+#: whose P2 admits no stretching mode; P2/2+slaved, 595 s) fit tau_E 0.02515 / 0.02510 s, 3 %
+#: above the end state's 0.02440 s, and end 1.6e-7 above the reference e (P2/2: shapes 5.7e-5
+#: R0 from the spline's 48)
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
               ("pear-membrane-free", 48, 48), ("stomatocyte-l2", 48, 48),
@@ -337,8 +348,13 @@ def _linear_case(case):
             res, gam, share, st = fem_modes(state, d, n, visc, pressure=pressure)
         rates, shares, stretches = _shape_modes(gam, share, st, local)
         out["seconds"][side] = time.perf_counter() - t0
+        # the stretching modes relaxing more slowly than the slowest shape mode: a run that
+        # excites them ends in their tail instead of the shape mode's
+        slow = np.sort(gam[(st >= LINEAR_STRETCH) & (gam > 0)
+                           & (gam < (rates[0] if rates else np.inf))]) if local else []
         out[side] = {"energy": float(res.energy), "rates": rates, "shares": shares,
-                     "stretches": stretches,
+                     "stretches": stretches, "slow_stretching": len(slow),
+                     "slowest_stretching": float(slow[0]) if len(slow) else None,
                      "tau_E_s": 0.5 * unit / rates[0] if rates else None,
                      "elements": n, "degree": sc.discretization.degree if side == "spline" else 3}
     out["fem"]["pressure_space"] = pressure if local else None
@@ -346,6 +362,14 @@ def _linear_case(case):
     out["difference"] = abs(gf[0] / gs[0] - 1.0) if gs and gf else None
     out["difference_second"] = abs(gf[1] / gs[1] - 1.0) if len(gs) > 1 and len(gf) > 1 else None
     return out
+
+
+def _stretching(side) -> str:
+    """The end-state table's entry for the slow stretching modes of one solver."""
+    k = side.get("slow_stretching")
+    if k is None:
+        return "-"
+    return "0" if not k else f"{k} (from {side['slowest_stretching']:.3g})"
 
 
 def _summary_keys(s):
@@ -570,6 +594,7 @@ def summarise(results: list[dict], out: Path) -> dict:
                           _fmt(sp["rates"][1] if len(sp["rates"]) > 1 else None, "{:.7g}"),
                           _fmt(r.get("difference_second")),
                           _fmt(sp["tau_E_s"], "{:.6g}"), _fmt(fe["tau_E_s"], "{:.6g}"),
+                          _stretching(sp), _stretching(fe),
                           _fmt(r["seconds"]["spline"], "{:.1f}"),
                           _fmt(r["seconds"]["fem"], "{:.1f}")])
         for name, r in finest.items():
@@ -588,11 +613,15 @@ def summarise(results: list[dict], out: Path) -> dict:
                                   "Hermite; under local inextensibility the FEM's tension "
                                   "space is given), their relative difference, and "
                                   "tau_E = tau / (2 gamma_1) [s], the time the excess energy's "
-                                  "exponential tail approaches; wall times [s]",
+                                  "exponential tail approaches; the stretching modes "
+                                  "(local area change >= LINEAR_STRETCH) slower than the "
+                                  "slowest shape mode, count and slowest rate [1/tau], which a "
+                                  "run that excites them ends in instead; wall times [s]",
                        "columns": ["scene", "end state", "dissipation", "elements",
                                    "fem tension", "spline gamma_1", "fem gamma_1", "|dgamma_1|/gamma_1",
                                    "spline gamma_2", "|dgamma_2|/gamma_2", "spline tau_E [s]",
-                                   "fem tau_E [s]", "spline s", "fem s"],
+                                   "fem tau_E [s]", "spline slower stretching",
+                                   "fem slower stretching", "spline s", "fem s"],
                        "rows": lrows})
     tables.append({"caption": "Shipped scenes, both solvers: resolutions (spline spans/degree; "
                               "FEM Hermite elements, tension space, mesh motion), status, "
