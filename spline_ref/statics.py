@@ -208,15 +208,18 @@ def kkt_newton(basis, T, x, constraints, energy, penalty, lam=None, tol=1e-10, m
                 and np.abs(res).max() < 1e3 * tol):
             # a full Newton step of round-off size: the residual is at its floor (fine meshes)
             return x, KKTInfo(True, it, float(np.abs(res).max()), "converged (step)", lam)
+        # accepted steps that no longer reduce the residual, within 1e2 tol: its round-off floor
+        # (the same rule as a failed line search above), taken as soon as it holds. Measured:
+        # the stomatocyte at 128 spans, degree 3, wandered at 1.9e-10 for the rest of the
+        # iterations and was returned ungraded as failed; at degree 5 four of its continuation
+        # steps ran all 60 iterations at the floor (57 s of the 69 s solve)
+        r = float(np.abs(res).max())
+        if r < 1e2 * tol and len(merits) > STAGNATION and \
+                min(merits[-STAGNATION:]) > 0.5 * merits[-STAGNATION - 1]:
+            return x, KKTInfo(True, it, r, "converged (round-off floor)", lam)
     r = float(np.abs(res).max())
     if r < tol:
         return x, KKTInfo(True, it, r, "converged", lam)
-    # accepted steps that no longer reduce the residual, within 1e2 tol: its round-off floor (the
-    # same rule as a failed line search above). Measured: the stomatocyte at 128 spans, degree 3,
-    # wandered at 1.9e-10 for the rest of the iterations and was returned ungraded as failed
-    if r < 1e2 * tol and len(merits) > STAGNATION and \
-            min(merits[-STAGNATION:]) > 0.5 * merits[-STAGNATION - 1]:
-        return x, KKTInfo(True, it, r, "converged (round-off floor)", lam)
     return x, KKTInfo(False, it, r, "iteration limit", lam)
 
 

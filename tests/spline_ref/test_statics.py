@@ -197,7 +197,8 @@ def test_stomatocyte_at_128_spans_converges(degree, gap):
     degree 3) and used to wander there to the iteration limit: the stomatocyte came back as
     failed and ungraded (degree 3: e 2.4e-5 above the reference, degree 5: a wrong shape, e
     1.218). With the stagnation rule of kkt_newton, measured: e - e_ref = 4.2e-7 (degree 3;
-    4.7e-6 at 96) and 3.0e-12 (degree 5), about 110 s each."""
+    4.7e-6 at 96) and 3.0e-12 (degree 5), about 110 s each; since the rule is applied as soon
+    as it holds (not only at the iteration limit), 4.2e-7 and 3.4e-12 in about 8 s each."""
     from verification.reference import equilibrium as reference
 
     r = equilibrium(0.55, 0.0, "stomatocyte", 128, degree)
