@@ -79,7 +79,12 @@ DEFAULT_DEGREE = 5
 #: +2.4 / tau) but far from stationary (residual 0.56 of the initial one), whereas at that same
 #: state a pressure space coarsened by 2, 3 or 4 gives W = 0.209, 0.213, 0.214 (against 4e-6)
 #: and the flow goes on. Coarsening keeps the inf-sup condition (a subspace of pressures can
-#: only raise the inf-sup constant) and the modes' rates converge as before (tests).
+#: only raise the inf-sup constant) and the modes' rates converge as before (tests). The price:
+#: weakly divergence-free stretching modes (:func:`stretch` of order 20 / R0) with nearly no
+#: restoring force; at the stomatocyte's end state 12 of them relax more slowly than the
+#: slowest shape mode at 64 spans (from 0.018 / tau), and the quenched stomatocyte-membrane
+#: ends in their tail (verification.studies.crosscode, FULL_PAIRS). Coarsening 1 there (48
+#: spans, regraded start, adaptive mesh) has none but stalls 5.4e-5 above the equilibrium.
 PRESSURE_COARSENING = 2
 
 
