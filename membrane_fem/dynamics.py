@@ -40,6 +40,11 @@ gamma_l = (l-1)(l+2)[l(l+1) + sigma] / sum(D) with D_L2 = mu_hat,
 D_mem = 4 mu (l-1)(l+2)/(l(l+1)), D_bulk = mu_b (2l+1)(2l^2+2l-1)/(l(l+1)) (see
 :func:`reference_rate`). Measured (tests/membrane_fem/test_stokes.py): the bulk rates converge
 like h^4 (l = 8: 4.6e-4, 9.2e-5, 5.8e-6, 3.6e-7 at 32, 48, 96, 192 elements).
+
+:func:`equilibrium_modes`: the same eigenproblem at an equilibrium shape (the cross-code
+end-state cases), with the P2 tension on element pairs (:data:`END_PRESSURE`; P2 on every
+element locks at the stomatocyte's neck) and each eigenvector's :func:`stretch`, which tells
+the shape modes from the weakly divergence-free stretching modes that space admits.
 """
 from __future__ import annotations
 
