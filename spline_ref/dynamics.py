@@ -83,8 +83,9 @@ DEFAULT_DEGREE = 5
 #: weakly divergence-free stretching modes (:func:`stretch` of order 20 / R0) with nearly no
 #: restoring force; at the stomatocyte's end state 12 of them relax more slowly than the
 #: slowest shape mode at 64 spans (from 0.018 / tau), and the quenched stomatocyte-membrane
-#: ends in their tail (verification.studies.crosscode, FULL_PAIRS). Coarsening 1 there (48
-#: spans, regraded start, adaptive mesh) has none but stalls 5.4e-5 above the equilibrium.
+#: ends in a tail that decays at their rates (verification.studies.crosscode, FULL_PAIRS).
+#: Coarsening 1 there (48 spans, regraded start, adaptive mesh) has none but stalls 5.4e-5
+#: above the equilibrium.
 PRESSURE_COARSENING = 2
 
 

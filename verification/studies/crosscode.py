@@ -83,9 +83,12 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: equilibrium falls with the shape mode to 2.5e-6 (48 spans) / 1.2e-6 (64) at t = 0.25 s and
 #: then e-folds in about 0.4 s instead of tau_E = 0.024 s, so the energy_tol stop ends it
 #: 3.2e-7 / 2.2e-7 above (its statics: 5.7e-8 / 1.9e-9 above) with fitted tau_E 0.36 / 0.16 s.
-#: The tail is the stretching modes of its coarsened tension (the end-state table's "slower
-#: stretching": 12 modes from 0.018 / tau at 64 spans, 22 from 0.0096 / tau at 112; normal
-#: shares below 0.1), which the quench excites at the neck. The FEM's runs at 48 (P2+slaved,
+#: The tail e-folds at the rates of the stretching modes of its coarsened tension (the
+#: end-state table's "slower stretching": 12 modes from 0.018 / tau at 64 spans, 22 from
+#: 0.0096 / tau at 112; normal shares below 0.1), and its amplitude depends on the ALE mesh's
+#: redistribution (48 spans, MESH_RELAXATION 0.1 / 1 / 10: e - e_ref at t = 0.25 s 6.2e-6 /
+#: 2.5e-6 / 1.5e-6, at the end 1.0e-6 / 3.2e-7 / 2.0e-7, 114 / 64 / 174 s): which of the two
+#: feeds it is not separated. The FEM's runs at 48 (P2+slaved,
 #: whose P2 admits no stretching mode; P2/2+slaved, 595 s) fit tau_E 0.02515 / 0.02510 s, 3 %
 #: above the end state's 0.02440 s, and end 1.6e-7 above the reference e (P2/2: shapes 5.7e-5
 #: R0 from the spline's 48)
