@@ -621,7 +621,8 @@ def summarise(results: list[dict], out: Path) -> dict:
                                   "slowest shape mode, count and slowest rate [1/tau], which a "
                                   "run that excites them ends in instead; wall times [s]",
                        "columns": ["scene", "end state", "dissipation", "elements",
-                                   "fem tension", "spline gamma_1", "fem gamma_1", "|dgamma_1|/gamma_1",
+                                   "fem tension", "spline gamma_1", "fem gamma_1",
+                                   "|dgamma_1|/gamma_1",
                                    "spline gamma_2", "|dgamma_2|/gamma_2", "spline tau_E [s]",
                                    "fem tau_E [s]", "spline slower stretching",
                                    "fem slower stretching", "spline s", "fem s"],

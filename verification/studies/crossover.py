@@ -78,7 +78,7 @@ def linearised_rates(ratio: float, elements: int, degree: int, count: int = 6):
     from spline_ref.dynamics import equilibrium_modes
 
     res, gam, share, _ = equilibrium_modes((REDUCED_VOLUME, 0.0, BRANCH), ("membrane", "stokes"),
-                                        elements, degree, {"mu": 1.0, "mu_b": float(ratio)})
+                                           elements, degree, {"mu": 1.0, "mu_b": float(ratio)})
     keep = (share >= SHAPE_SHARE) & (gam > 1e-8 * np.abs(gam).max())
     return gam[keep][:count], share[keep][:count], res.to_dict()
 
