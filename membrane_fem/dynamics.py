@@ -112,6 +112,20 @@ class PressureSpace:
                            minlength=self.n**2).reshape(self.n, self.n)
 
 
+def pressure_space(curve: HermiteCurve, kind: str = DEFAULT_PRESSURE):
+    """The tension space named ``kind``: one of :data:`PRESSURE_SPACES` (:class:`PressureSpace`)
+    or "P2/k", P2 on macro elements of k mesh elements
+    (:class:`membrane_fem.constraints.CoarsePressureSpace`)."""
+    if isinstance(kind, str) and kind.startswith("P2/"):
+        if not kind[3:].isdigit():
+            raise ValueError(f"unknown pressure space {kind!r}: the coarse tension space is "
+                             f"P2/k with an integer k (or one of {', '.join(PRESSURE_SPACES)})")
+        from membrane_fem.constraints import CoarsePressureSpace
+
+        return CoarsePressureSpace(curve, int(kind[3:]))
+    return PressureSpace(curve, kind)
+
+
 # --- the flow ---------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -120,7 +134,8 @@ class Flow:
 
     ``dissipation`` any of "l2", "membrane", "stokes"; ``c0`` the (quenched) spontaneous
     curvature; ``volume`` constrain the volume; viscosities mu_hat (L2), mu (membrane), mu_b
-    (bulk); ``pressure`` the pressure space of the local inextensibility.
+    (bulk); ``pressure`` the pressure space of the local inextensibility
+    (:func:`pressure_space`).
     """
 
     dissipation: tuple = ("l2",)
@@ -159,7 +174,7 @@ class FlowOperator:
         self.curve, self.flow = curve, flow
         self.tab = Tabulation(curve)
         self.free = curve.free
-        self.pressure = PressureSpace(curve, flow.pressure) if flow.local_area else None
+        self.pressure = pressure_space(curve, flow.pressure) if flow.local_area else None
         self.stokes = None
         if "stokes" in flow.dissipation:
             from membrane_fem.stokes import single_layer
@@ -262,7 +277,7 @@ def inf_sup(curve: HermiteCurve, x: np.ndarray, kind: str = DEFAULT_PRESSURE) ->
     """
     tab = Tabulation(curve)
     q = curve.jet(x)
-    ps = PressureSpace(curve, kind)
+    ps = pressure_space(curve, kind)
     fr = curve.free
     B = tab.mixed(ps.psi, ps.dofs, ps.n, dis.divergence_weights(q))[:, fr]
     X = tab.matrix(dis.membrane_coefficients(q, 1.0) + dis.mass_coefficients(q))[np.ix_(fr, fr)]
@@ -468,20 +483,14 @@ def equilibrium_modes(state, dissipation, elements: int, viscosities: dict, samp
     multipliers, D and Z those of :class:`FlowOperator`, ``viscosities`` the mu_hat, mu, mu_b),
     each eigenvector's normal share (``samples`` Gauss points, :func:`_normal_legendre`) and
     its :func:`stretch`. Under local inextensibility the tension space is ``pressure``
-    (:data:`PRESSURE_SPACES` or "P2/k", P2 on macro elements of k; default
-    :data:`END_PRESSURE`). Only c0 = 0 (the energy's Hessian form has no c0); RuntimeError if
+    (:func:`pressure_space`; default :data:`END_PRESSURE`). Only c0 = 0 (the energy's Hessian form has no c0); RuntimeError if
     the statics did not converge. As spline_ref.dynamics.equilibrium_modes."""
-    from membrane_fem.constraints import CoarsePressureSpace
     from membrane_fem.statics import equilibrium
 
     v, c0, branch = state
     if c0 != 0.0:
         raise ValueError("equilibrium_modes: end states with c0 != 0 are not built")
-    pressure = END_PRESSURE if pressure is None else str(pressure)
-    coarse = pressure.startswith("P2/")
-    if coarse and not pressure[3:].isdigit():
-        raise ValueError(f"unknown tension space {pressure!r}; choose one of "
-                         f"{', '.join(PRESSURE_SPACES)} or P2/k")
+    pressure = END_PRESSURE if pressure is None else pressure
     with threadpool_limits(limits=1, user_api="blas"):
         res = equilibrium(v, c0, branch, elements)
         if not res.converged:
@@ -492,9 +501,7 @@ def equilibrium_modes(state, dissipation, elements: int, viscosities: dict, samp
         K = (fn.hessian(curve, x, "energy") + res.tension * fn.hessian(curve, x, "area")
              - res.pressure * fn.hessian(curve, x, "volume")).toarray()[np.ix_(fr, fr)]
         op = FlowOperator(curve, Flow(dissipation=tuple(dissipation), c0=c0, volume=True,
-                                      pressure="P2" if coarse else pressure, **viscosities))
-        if coarse and op.pressure is not None:
-            op.pressure = CoarsePressureSpace(curve, int(pressure[3:]))
+                                      pressure=pressure, **viscosities))
         D = op.damping(x)[np.ix_(fr, fr)]
         L, _ = op.constraints(x)
         Z = sla.null_space(L[fr].T, rcond=1e-10)

@@ -184,7 +184,6 @@ from numpy.polynomial import legendre
 from threadpoolctl import threadpool_limits
 
 from membrane_fem import functionals as fn
-from membrane_fem.constraints import CoarsePressureSpace
 from membrane_fem.dynamics import Flow, FlowOperator
 from membrane_fem.geometry import HermiteCurve, make_nodes
 from membrane_fem.statics import classify, shape_metrics
@@ -659,10 +658,9 @@ class FemModel:
                 raise ValueError(f"{SLAVED_SUFFIX!r} is for local inextensibility (membrane "
                                  f"viscosity or bulk fluid)")
         self.curve, x0, self.info = initial_curve(sc, elements)
-        coarse = pressure is not None and pressure.startswith("P2/")
         self.flow = Flow(dissipation=tuple(sc.physics.dissipation), c0=self.c0,
                          volume=self.volume, **reduced_viscosities(sc),
-                         **({} if pressure is None or coarse else {"pressure": pressure}))
+                         **({} if pressure is None else {"pressure": pressure}))
         if force not in ("full", "normal"):
             raise ValueError(f"force must be 'full' or 'normal', got {force!r}")
         if force == "normal" and sc.discretization.mesh != "normal":
@@ -671,8 +669,6 @@ class FemModel:
         self.normal_force = force == "normal"
         self.op = (NormalForceOperator if self.normal_force else FlowOperator)(self.curve,
                                                                                self.flow)
-        if coarse and self.op.pressure is not None:
-            self.op.pressure = CoarsePressureSpace(self.curve, int(pressure[3:]))
         self.resolution = {"elements": self.curve.elements, "degree": 3, "force": force,
                            "pressure_space": self.op.pressure.kind if self.op.pressure else None,
                            "mesh": sc.discretization.mesh + (" + slaved slip" if self.slaved

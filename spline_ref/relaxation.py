@@ -185,7 +185,8 @@ def curvature_graded(basis: SplineBasis, P, lam: float = REGRADE_LAMBDA,
                   m=REGRADE_FIT_POINTS * N)
     Q[n:] += P[n]  # fit_curve puts the south pole at z = 0
     ug = np.linspace(0.0, 1.0, REGRADE_FIT_POINTS * N + 1)
-    res = np.array(sample(basis, Q, ug)) - np.array([cr(old_u(ug)), cz(old_u(ug))])
+    uo = old_u(ug)
+    res = np.array(sample(basis, Q, ug)) - np.array([cr(uo), cz(uo)])
     h = np.diff(np.interp(np.unique(basis.knots), U, s_new))
     return Q, {"fit": float(np.hypot(*res).max()), "h_min": float(h.min()),
                "h_max": float(h.max())}

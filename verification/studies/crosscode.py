@@ -328,7 +328,7 @@ def _linear_case(case):
     """Both solvers' slowest shape modes at the scene's end state (module doc; each solver's
     ``dynamics.equilibrium_modes``; the FEM's tension space ``case["fem_pressure"]``, default
     its END_PRESSURE)."""
-    from membrane_fem.dynamics import END_PRESSURE
+    from membrane_fem.dynamics import END_PRESSURE, Flow
     from membrane_fem.dynamics import equilibrium_modes as fem_modes
     from membrane_fem.relaxation import reduced_viscosities
     from spline_ref.dynamics import equilibrium_modes as spline_modes
@@ -337,7 +337,7 @@ def _linear_case(case):
     sc = load(case["scene"])
     state = end_state(case["scene"])
     d, n = tuple(sc.physics.dissipation), int(case["elements"])
-    local = "membrane" in d or "stokes" in d
+    local = Flow(dissipation=d).local_area
     pressure = case.get("fem_pressure") or END_PRESSURE
     visc = reduced_viscosities(sc)
     unit = sc.viscous_time()
