@@ -55,7 +55,7 @@ STALL_RATIO = driver.STALL_RATIO
 
 
 # ------------------------------------------------------------------------------ initial shape
-def initial_curve(scene: Scene, regrade: bool = True):
+def initial_curve(scene: Scene, regrade: bool = True, polish="auto"):
     """(basis, P (2n,), info) of the scene's initial shape, area 4 pi, centred between poles.
 
     An equilibrium with a neck narrower than :data:`spline_ref.statics.NARROW_NECK` is
@@ -66,6 +66,8 @@ def initial_curve(scene: Scene, regrade: bool = True):
     spans, from 9.0e-4 to 7.8e-5 at 48 and from 5.9e-5 to 4.2e-6 at 96 (the FEM's 48 elements:
     9.5e-5). The 48-span runs to equilibrium take 292 steps instead of 2456 (stomatocyte-l2)
     and 337 instead of a crawl (stomatocyte-membrane, at 1e-5 s steps by t = 0.11 s).
+    ``polish``: the statics' option (``False``: the penalised equilibrium, whose
+    parametrisation the slaved slip keeps).
     """
     ini, dis = scene.initial, scene.discretization
     if ini.shape == "equilibrium":
@@ -75,7 +77,7 @@ def initial_curve(scene: Scene, regrade: bool = True):
         # the penalised problem (24 spans put the penalised stomatocyte at c0 = 0.2 1.2e-3 above
         # it; resolved shapes keep their smoother penalised parametrisation; spline_ref.statics)
         res = equilibrium(ini.reduced_volume, ini.c0, ini.branch, dis.elements, dis.degree,
-                          polish="auto")
+                          polish=polish)
         info = {"equilibrium": res.to_dict()}
         if not res.converged:
             return res.basis, None, {**info, "error": f"initial equilibrium ({ini.branch}, "
@@ -358,6 +360,158 @@ def mesh_velocity(basis: SplineBasis, P, V, weight: float = MESH_TANGENTIAL_WEIG
     return sol[: V.size]
 
 
+# ------------------------------------------------------------------------------ slaved slip
+#: relaxation time (reduced) of the slaved parametrisation: a Newton step on its functional per
+#: SLAVED_TIME (membrane_fem.relaxation uses the same value)
+SLAVED_TIME = 1e-3
+#: weight of the parametrisation functional in the slip's energy E + w A: the statics' penalty
+#: weight (spline_ref.statics.DEFAULT_PENALTY), so that an unpolished equilibrium is slaved
+SLAVED_SPACING = 1e-2
+#: eigenvalues of the slip's Hessian below this fraction of the largest are raised to it (and
+#: negative ones flipped): the slip's metric is positive definite
+SLAVED_FLOOR = 1e-6
+#: Newton iterations of the initial slaving
+SLAVED_INITIAL_ITERATIONS = 30
+#: the spacing weight is the first of these for which the slip's Hessian is positive definite
+#: at the initial state (SlavedSlip.convex_spacing)
+SLAVED_CONVEX_SPACINGS = (1e-2, 1e-1, 1.0, 10.0)
+
+
+def reparametrisation_directions(basis: SplineBasis, P, T=None) -> np.ndarray:
+    """(2n, n - 2): for each interior B-spline N_j (N_j = 0 at both poles) the control points of
+    the L2 (du) projection of N_j(u) C'(u) onto the pole-regular splines (``T``, default
+    :func:`pole_map` without the translation pin): the infinitesimal reparametrisations
+    u -> u + N_j(u) of the curve, to the spline space's accuracy. Linear in P."""
+    n = basis.n
+    T = pole_map(n, fix_translation=False) if T is None else T
+    B0, B1 = _tables(basis)
+    w = basis.w.ravel()
+    Pm = np.asarray(P, dtype=float).reshape(2, n)
+    inner = B0[:, 1:n - 1]
+    loads = np.vstack([B0.T @ ((w * (B1 @ Pm[c]))[:, None] * inner) for c in (0, 1)])
+    return T @ np.linalg.solve(T.T @ _mass(basis) @ T, T.T @ loads)
+
+
+_TABLES: dict = {}
+
+
+def _tables(basis: SplineBasis):
+    """(B0, B1) (elements * nquad, n): the basis and its u-derivative at the quadrature points."""
+    if basis not in _TABLES:
+        B = basis.evaluate(basis.u.ravel(), 1)
+        _TABLES[basis] = (B[0], B[1])
+    return _TABLES[basis]
+
+
+def _mass(basis: SplineBasis) -> np.ndarray:
+    """(2n, 2n) ∫ N_i N_k du on both coordinates."""
+    B0 = _tables(basis)[0]
+    M0 = B0.T @ (basis.w.ravel()[:, None] * B0)
+    n = basis.n
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = M[n:, n:] = M0
+    return M
+
+
+class SlavedSlip:
+    """The parametrisation's slip of ``SplineModel(slip=True)``: the control-point velocity is
+    U = V + s, V the physical velocity (the tension on every span,
+    :class:`spline_ref.dynamics.PressureSpace` with coarsen = 1: no weakly divergence-free
+    stretching modes), s a fast relaxation of the parametrisation toward where E + w A is
+    stationary under it (A the statics' parametrisation functional ``grading`` = (ell, delta),
+    w ``spacing``); the FEM's :class:`membrane_fem.relaxation.SlavedSlip`, re-derived for the
+    control points.
+
+    s = Sc a: Sc spans the reparametrisation directions (:func:`reparametrisation_directions`)
+    and the L2 representatives M^-1 dS/dP (and M^-1 dV/dP; with the axial translation
+    constraint d(int z dS)/dP and a rigid z shift), combined so that dS/dP . s = 0 (and the
+    others) exactly; a minimises (time / 2) a^T K a + dF/dP . Sc a, F = E + w A, K the Hessian
+    of F on Sc made positive definite (``floor``). Then dE/dt = -2 W - 2 W_slip with
+    W_slip = -(1/2) dE/dP . s, which the driver integrates (:mod:`vesicle_common.driver`)."""
+
+    def __init__(self, basis: SplineBasis, volume: bool, translation: bool, c0: float,
+                 grading=(0.0, 1.0), spacing: float = SLAVED_SPACING, time: float = SLAVED_TIME,
+                 floor: float = SLAVED_FLOOR):
+        self.basis, self.volume, self.translation = basis, volume, translation
+        self.spacing, self.time, self.floor = float(spacing), float(time), float(floor)
+        self.T = pole_map(basis.n, fix_translation=False)
+        self.ez = np.zeros(2 * basis.n)
+        self.ez[basis.n:] = 1.0
+        self.energy = F.energy(C0=c0)
+        self.A = F.parametrisation(*grading)
+
+    def directions(self, P, geom: Geometry | None = None) -> np.ndarray:
+        """(2n, k) Sc at P: directions with dS/dP . s = 0 (dV/dP . s = 0, d(int z dS)/dP . s
+        = 0) exactly."""
+        from .dissipation import l2_normal, l2_tangential
+
+        g = Geometry(self.basis, P) if geom is None else geom
+        T = self.T
+        S = reparametrisation_directions(self.basis, P, T)
+        MT = T.T @ (l2_normal(g) + l2_tangential(g)) @ T
+        C = [F.area().gradient(g)] + ([F.volume().gradient(g)] if self.volume else [])
+        comp = [T @ np.linalg.solve(MT, T.T @ c) for c in C]
+        if self.translation:
+            C.append(F.zmoment().gradient(g))
+            comp.append(self.ez)
+        C = np.array(C).T
+        Sf = np.hstack([S, np.array(comp).T])
+        from scipy.linalg import null_space
+
+        return Sf @ null_space(C.T @ Sf, rcond=1e-13)
+
+    def stiffness(self, P, geom=None, gradient=None, spacing=None):
+        """(Sc, dE/dP, Sc^T dF/dP, K = Sc^T d2F/dP2 Sc), F = E + spacing A."""
+        g = Geometry(self.basis, P) if geom is None else geom
+        w = self.spacing if spacing is None else spacing
+        Sc = self.directions(P, g)
+        gE = self.energy.gradient(g) if gradient is None else gradient
+        terms = [(1.0, self.energy)] + ([(w, self.A)] if w else [])
+        H = F.assemble_matrix(g, F.combined_second_jet_derivative(g, terms))
+        gF = gE + (w * self.A.gradient(g) if w else 0.0)
+        return Sc, gE, Sc.T @ gF, Sc.T @ H @ Sc
+
+    def convex_spacing(self, P, weights=SLAVED_CONVEX_SPACINGS) -> tuple[float, list]:
+        """(the first weight in ``weights`` whose K at P is positive definite, else the last;
+        [(weight, smallest eigenvalue of K)] of those tried)."""
+        tried = []
+        for w in weights:
+            K = self.stiffness(P, spacing=w)[3]
+            tried.append((float(w), float(np.linalg.eigvalsh(0.5 * (K + K.T)).min())))
+            if tried[-1][1] > 0.0:
+                break
+        return tried[-1][0], tried
+
+    def __call__(self, P, geom=None, gradient=None, time=None):
+        """(s (2n,), W_slip) at P; ``time`` overrides the relaxation time (1: a Newton step)."""
+        Sc, gE, gF, K = self.stiffness(P, geom, gradient)
+        lam, Q = np.linalg.eigh(0.5 * (K + K.T))
+        lam = np.maximum(np.abs(lam), self.floor * np.abs(lam).max())
+        s = Sc @ (-(Q @ ((Q.T @ gF) / lam)) / (self.time if time is None else time))
+        return s, -0.5 * float(gE @ s)
+
+    def residual(self, P, geom=None) -> float:
+        """|Sc^T dF/dP|: zero where the parametrisation is slaved."""
+        return float(np.linalg.norm(self.stiffness(P, geom)[2]))
+
+    def slave(self, P, projection, maxiter: int = SLAVED_INITIAL_ITERATIONS, tol: float = 1e-13):
+        """Carry P's parametrisation to the slaved one: Newton steps s(time = 1), each at most
+        0.05 R0 and followed by ``projection`` (area, volume), until E changes by less than
+        ``tol`` E in a step. Returns (P, iterations, E change of the last step / E)."""
+        E = self.energy.value(Geometry(self.basis, P))
+        change = np.inf
+        for k in range(maxiter):
+            s, _ = self(P, time=1.0)
+            big = 0.05 * max(1.0, float(np.abs(P).max()))
+            step = float(np.abs(s).max())
+            P = projection(P + (s if step <= big else s * (big / step)))[0]
+            E1 = self.energy.value(Geometry(self.basis, P))
+            change, E = abs(E1 - E) / abs(E1), E1
+            if change < tol:
+                return P, k + 1, change
+        return P, maxiter, change
+
+
 # ------------------------------------------------------------------------------ the model
 def stationarity_residual(basis: SplineBasis, P, C0: float, volume: bool) -> float:
     """|T^T (dE/dP + sigma dS/dP (- p dV/dP))| minimised over the constant multipliers
@@ -373,17 +527,29 @@ def stationarity_residual(basis: SplineBasis, P, C0: float, volume: bool) -> flo
 
 class SplineModel:
     """The spline flow of a scene, in the form :func:`vesicle_common.driver.run` integrates.
-    ``regrade``: whether a necked initial equilibrium is regraded (:func:`initial_curve`)."""
+    ``regrade``: whether a necked initial equilibrium is regraded (:func:`initial_curve`).
+
+    ``slip=True``: the slaved parametrisation (:class:`SlavedSlip`) with the tension on every
+    span, on the scene's mesh = "material" only (the slip replaces the ALE mesh motion). The
+    initial equilibrium is then the statics' penalised one, neither polished nor regraded: its
+    parametrisation is near where the slip's E + w A is stationary (a polished start is far:
+    the 24-span stomatocyte, polished to weight 1e-6, was slaved 30 steps without converging
+    and e rose by 9e-3), and the regraded one is no minimiser of A (K indefinite)."""
 
     solver = "spline"
 
-    def __init__(self, sc: Scene, regrade: bool = True):
+    def __init__(self, sc: Scene, regrade: bool = True, slip: bool = False):
         names = tuple(sc.physics.dissipation)
         mat = sc.material
         tau = sc.viscous_time()
         self.scene = sc
         self.c0 = sc.physics.c0
-        self.basis, P0, self.info = initial_curve(sc, regrade)
+        if slip and sc.discretization.mesh != "material":
+            raise ValueError(f"the slaved slip replaces the ALE mesh motion: it needs "
+                             f"[discretization] mesh = \"material\", not "
+                             f"{sc.discretization.mesh!r}")
+        self.basis, P0, self.info = initial_curve(sc, regrade and not slip,
+                                                  polish=False if slip else "auto")
         self.resolution = {"elements": self.basis.elements, "degree": self.basis.degree,
                            "mesh": sc.discretization.mesh}
         self.y0 = P0
@@ -395,6 +561,7 @@ class SplineModel:
         self.ale = sc.discretization.mesh in ("normal", "adaptive")
         self.adaptive = sc.discretization.mesh == "adaptive"
         self.energy = F.energy(C0=self.c0)
+        self.slip = None
         if P0 is not None:
             self.grading = mesh_grading(self.basis, P0) if self.adaptive else None
             self.mesh_target = None
@@ -408,10 +575,33 @@ class SplineModel:
             self.local = (("membrane" in names or "stokes" in names) and not self.ale
                           and LOCAL_PROJECTION)
             space = Dy.pressure_basis(self.basis, self.kw.get("drop", 1)) if self.local else None
-            self.projection = Projection(self.basis, self.V_init if self.volume else None,
-                                         local=space, P0=P0)
+            if slip:  # the slip moves the control points along the curve: no local projection
+                self._slave(names, P0)
+            else:
+                self.projection = Projection(self.basis, self.V_init if self.volume else None,
+                                             local=space, P0=P0)
+
+    def _slave(self, names, P0):
+        """Set up the slaved slip (SplineModel(slip=True)) and slave the initial state."""
+        self.local = False
+        self.kw["coarsen"] = 1
+        self.projection = Projection(self.basis, self.V_init if self.volume else None)
+        stokes = "stokes" in names
+        self.slip = SlavedSlip(self.basis, self.volume or stokes,
+                               "membrane" in names and not stokes, self.c0,
+                               grading=mesh_grading(self.basis, P0))
+        self.slip.spacing, tried = self.slip.convex_spacing(P0)
+        e0 = self.energy.value(Geometry(self.basis, P0))
+        self.y0, its, change = self.slip.slave(P0, self.projection)
+        self.info["slaved"] = {
+            "spacing": self.slip.spacing, "smallest_eigenvalues": tried, "iterations": its,
+            "last_change": change,
+            "energy_change": float((self.energy.value(Geometry(self.basis, self.y0)) - e0)
+                                   / EIGHT_PI)}
 
     def velocity(self, P):
+        if self.slip is not None:
+            return self.velocity_slip(P)[:2]
         if not self.ale:
             Pdot, _, W = Dy.flow_velocity(self.basis, P, **self.kw)
             return Pdot, W
@@ -426,6 +616,17 @@ class SplineModel:
                              target=self.mesh_target, material=self.adaptive, geom=g)
         return Pdot, W
 
+    def velocity_slip(self, P):
+        """(Pdot, W, W_slip): the flow plus the slaved slip, and the slip's share of -dE/dt / 2
+        (None without the slip)."""
+        if self.slip is None:
+            return (*self.velocity(P), None)
+        g = Geometry(self.basis, P)
+        gE = self.energy.gradient(g)
+        V, _, W = Dy.flow_velocity(self.basis, P, **self.kw, geom=g, gradient=gE)
+        s, W_slip = self.slip(P, g, gE)
+        return V + s, W, W_slip
+
     def project(self, P):
         return self.projection(P)
 
@@ -435,10 +636,27 @@ class SplineModel:
                 "W": Dy.flow_velocity(self.basis, P, **self.kw)[2],
                 "area_error": g.area / S0 - 1.0,
                 "volume_error": g.volume / self.V_init - 1.0,
-                "reduced_volume": float(g.volume / (4 * np.pi / 3))}
+                "reduced_volume": float(g.volume / (4 * np.pi / 3)),
+                # the slaved slip's share of -dE/dt / 2, not in W (None without the slip)
+                "W_slip": None if self.slip is None else self.slip(P, g)[1]}
 
     def stationarity_residual(self, P) -> float:
-        return stationarity_residual(self.basis, P, self.c0, self.volume)
+        """|dE/dP + sigma dS/dP (- p dV/dP)| over constant multipliers (:func:`stationarity_
+        residual`). With the slip: the flow's own rest condition, (|T^T (dE/dP + L lambda)|^2
+        + |Sc^T dF/dP|^2)^(1/2) minimised over all the flow's multipliers lambda (the tension
+        field among them): V = 0 and s = 0. The fixed point carries a non-uniform tension of
+        the discretisation's size, which the constant-multiplier residual counts (0.030 of
+        1.73 at the start, stomatocyte-membrane at 48 spans, constant over the last 0.2 s)."""
+        if self.slip is None:
+            return stationarity_residual(self.basis, P, self.c0, self.volume)
+        g = Geometry(self.basis, P)
+        gE = self.energy.gradient(g)
+        T = pole_map(self.basis.n, fix_translation=False)
+        L = T.T @ Dy.flow_constraints(g, self.kw["dissipation"], volume=self.volume,
+                                      coarsen=self.kw["coarsen"])
+        lam = np.linalg.lstsq(L, -T.T @ gE, rcond=None)[0]
+        flow = np.linalg.norm(T.T @ gE + L @ lam)
+        return float(np.hypot(flow, self.slip.residual(P, g)))
 
     def classify(self, P) -> str:
         return classify(self.basis, P, self.c0)
@@ -459,10 +677,11 @@ class SplineModel:
         return surface_fields(self, P, m)
 
 
-def run(scene, out=None, quiet=False) -> dict:
+def run(scene, out=None, quiet=False, slip: bool = False) -> dict:
     """Relax ``scene`` (a Scene, a TOML path or a shipped scene name); write the trajectory and
     the summary to ``out`` (default runs/<name>; ``out=False``: write nothing); return the
-    summary dict (:mod:`vesicle_common.driver`). ValueError for an invalid scene."""
+    summary dict (:mod:`vesicle_common.driver`). ValueError for an invalid scene. ``slip``:
+    the slaved parametrisation (:class:`SplineModel`)."""
     sc = load(scene)
     with threadpool_limits(limits=1, user_api="blas"):
-        return driver.run(SplineModel(sc), sc, out, quiet)
+        return driver.run(SplineModel(sc, slip=slip), sc, out, quiet)
