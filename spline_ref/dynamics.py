@@ -85,7 +85,8 @@ DEFAULT_DEGREE = 5
 #: slowest shape mode at 64 spans (from 0.018 / tau), and the quenched stomatocyte-membrane
 #: ends in a tail that decays at their rates (verification.studies.crosscode, FULL_PAIRS).
 #: Coarsening 1 there (48 spans, regraded start, adaptive mesh) has none but stalls 5.4e-5
-#: above the equilibrium.
+#: above the equilibrium; with the slaved parametrisation (spline_ref.relaxation.SlavedSlip,
+#: which sets coarsening 1) it does not stall and has no tail.
 PRESSURE_COARSENING = 2
 
 

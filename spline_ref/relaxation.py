@@ -30,6 +30,22 @@ dE/dt = -2 W holds for the mesh motion to the integrator's accuracy. Measured on
 constant-volume stomatocyte (v = 0.55, c0 0.2 -> 0, membrane viscosity, 24 elements): the
 material mesh and the normal one lock at e 7e-5 above the reference equilibrium (the inextensible
 flow's discrete stationary states include ill-distributed meshes); the adaptive one does not.
+
+Slaved parametrisation (``SplineModel(slip=True)``, ``run(..., slip=True)``; material mesh): the
+tension on every span (no weakly divergence-free stretching modes, which the coarsened tension
+of :data:`spline_ref.dynamics.PRESSURE_COARSENING` leaves) plus a fast slip of the control
+points along the curve toward where E + w A (the statics' parametrisation functional) is
+stationary under reparametrisation (:class:`SlavedSlip`; the FEM's
+:class:`membrane_fem.relaxation.SlavedSlip`). The tension on every span alone locks the node
+distribution (stomatocyte-membrane at 48 spans, adaptive mesh: stalled 5.4e-5 above the
+equilibrium); the slip unlocks it. The energy identity is E + Q + Q_slip = E(0), Q_slip the
+integrated 2 W_slip (:mod:`vesicle_common.driver`). Measured on stomatocyte-membrane
+(2026-12-24), against the adaptive mesh with the coarsened tension, which ends in a tail
+e-folding in about 0.4 s: at 48 spans 188 steps in 19 s, e 4.2e-8 above the reference
+equilibrium at the end (e_inf 4.0e-8; adaptive: 3.2e-7), fitted tau_E 0.02554 s (adaptive:
+0.36 s); at 64 spans 309 steps in 54 s, 2.8e-9 above (e_inf 1.9e-9, its statics' 1.9e-9),
+tau_E 0.02455 s (adaptive: 0.16 s); stomatocyte-stokes at 48 spans finishes in 67 s (adaptive:
+a crawl at 2e-6 s steps), tau_E 0.05636 s (the FEM at 48: 0.05589 s).
 """
 from __future__ import annotations
 
@@ -530,7 +546,7 @@ class SplineModel:
     ``regrade``: whether a necked initial equilibrium is regraded (:func:`initial_curve`).
 
     ``slip=True``: the slaved parametrisation (:class:`SlavedSlip`) with the tension on every
-    span, on the scene's mesh = "material" only (the slip replaces the ALE mesh motion). The
+    span; it replaces the scene's mesh motion (the summary's mesh is "slaved"). The
     initial equilibrium is then the statics' penalised one, neither polished nor regraded: its
     parametrisation is near where the slip's E + w A is stationary (a polished start is far:
     the 24-span stomatocyte, polished to weight 1e-6, was slaved 30 steps without converging
@@ -544,22 +560,18 @@ class SplineModel:
         tau = sc.viscous_time()
         self.scene = sc
         self.c0 = sc.physics.c0
-        if slip and sc.discretization.mesh != "material":
-            raise ValueError(f"the slaved slip replaces the ALE mesh motion: it needs "
-                             f"[discretization] mesh = \"material\", not "
-                             f"{sc.discretization.mesh!r}")
         self.basis, P0, self.info = initial_curve(sc, regrade and not slip,
                                                   polish=False if slip else "auto")
         self.resolution = {"elements": self.basis.elements, "degree": self.basis.degree,
-                           "mesh": sc.discretization.mesh}
+                           "mesh": "slaved" if slip else sc.discretization.mesh}
         self.y0 = P0
         self.volume = sc.physics.constrain_volume
         self.kw = dict(dissipation=names, C0=self.c0, volume=self.volume,
                        mu_hat=mat.l2_friction * mat.radius**4 / (mat.kappa * tau),
                        mu=mat.membrane_viscosity * mat.radius**2 / (mat.kappa * tau),
                        mu_b=mat.bulk_viscosity * mat.radius**3 / (mat.kappa * tau))
-        self.ale = sc.discretization.mesh in ("normal", "adaptive")
-        self.adaptive = sc.discretization.mesh == "adaptive"
+        self.ale = sc.discretization.mesh in ("normal", "adaptive") and not slip
+        self.adaptive = sc.discretization.mesh == "adaptive" and not slip
         self.energy = F.energy(C0=self.c0)
         self.slip = None
         if P0 is not None:

@@ -160,6 +160,9 @@ def cmd_relax(args) -> int:
                         ("--checkpoint-seconds", args.checkpoint_seconds)):
         if value is not None and not (math.isfinite(value) and value > 0):
             raise UsageError(f"{flag} must be positive, got {value}")
+    if args.slip and args.solver != "spline":
+        raise UsageError("--slip is a spline option (spline_ref.relaxation.SlavedSlip); the FEM "
+                         "chooses its slaved slip with its tension space")
     from vesicle_common import driver
 
     opts = {"resume": args.resume, "surfaces": not args.no_surfaces}
@@ -169,7 +172,8 @@ def cmd_relax(args) -> int:
         opts["checkpoint_seconds"] = args.checkpoint_seconds
     with driver.options(**opts), _term_as_interrupt():
         summary = _call(module.run, dict(scene=args.scene, out=args.out,
-                                         quiet=args.quiet or args.json))
+                                         quiet=args.quiet or args.json,
+                                         **({"slip": True} if args.slip else {})))
     if args.json:
         print(json.dumps(_finite_or_null(summary), default=_json_default, allow_nan=False))
     return 0 if summary.get("status") == "finished" else 1
@@ -302,6 +306,9 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--checkpoint-seconds", type=float, default=None,
                    help="checkpoint every S seconds of wall time (default 30)")
     x.add_argument("--no-surfaces", action="store_true", help="do not write the VTU series")
+    x.add_argument("--slip", action="store_true",
+                   help="spline: the tension on every span with a slaved parametrisation, in "
+                        "place of the scene's mesh motion")
     x.set_defaults(func=cmd_relax)
 
     s = sub.add_parser("scenes", help="list the shipped scenes with their descriptions")

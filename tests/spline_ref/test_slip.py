@@ -139,10 +139,12 @@ def test_slaved_membrane_mode_decays_at_the_linearised_rate(tmp_path):
     assert s["area_error"] < 1e-10
 
 
-def test_slip_needs_a_material_mesh():
+def test_the_slip_replaces_the_scenes_mesh_motion():
     sc = Sc.loads(MODE.replace('degree = 5', 'degree = 5\nmesh = "adaptive"'))
-    with pytest.raises(ValueError, match="material"):
-        R.SplineModel(sc, slip=True)
+    m = R.SplineModel(sc, slip=True)
+    assert m.resolution["mesh"] == "slaved" and not m.ale and m.slip is not None
+    assert m.kw["coarsen"] == 1 and m.info["slaved"]["spacing"] == R.SLAVED_SPACING
+    assert R.SplineModel(sc).resolution["mesh"] == "adaptive"
 
 
 @pytest.mark.slow

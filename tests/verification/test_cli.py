@@ -95,6 +95,24 @@ def test_relax_by_name_reaches_the_shipped_scene(monkeypatch, capsys):
     assert seen["scene"].name == "oblate-l2" and seen["scene"].initial.branch == "oblate"
 
 
+def test_relax_slip_reaches_the_spline_model_and_is_refused_for_the_fem(monkeypatch, capsys):
+    from spline_ref import relaxation
+
+    seen = {}
+
+    def fake_run(scene, out=None, quiet=False, slip=False):
+        seen["slip"] = slip
+        return {"status": "finished"}
+
+    monkeypatch.setattr(relaxation, "run", fake_run)
+    assert main(["relax", "oblate-membrane", "--slip", "--quiet"]) == 0
+    assert seen["slip"] is True
+    assert main(["relax", "oblate-membrane", "--quiet"]) == 0
+    assert seen["slip"] is False
+    assert main(["relax", "oblate-membrane", "--slip", "--solver", "fem", "--quiet"]) == 2
+    assert "--slip is a spline option" in capsys.readouterr().err
+
+
 def test_interrupted_relax_exits_130(monkeypatch, capsys):
     """The driver writes the checkpoint and re-raises KeyboardInterrupt (tests/vesicle_common/
     test_driver.py); the command turns it into exit status 130 and one line."""

@@ -92,6 +92,16 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: whose P2 admits no stretching mode; P2/2+slaved, 595 s) fit tau_E 0.02515 / 0.02510 s, 3 %
 #: above the end state's 0.02440 s, and end 1.6e-7 above the reference e (P2/2: shapes 5.7e-5
 #: R0 from the spline's 48)
+#: the scenes whose spline runs use the slaved parametrisation with the tension on every span
+#: (spline_settings). Measured 2026-12-24, spline alone at 48 spans (regraded adaptive mesh with
+#: the coarsened tension before): stomatocyte-membrane finished in 19 s (was 63 s and its slow
+#: tail), tau_E 0.02554 s (was 0.362 s; FEM 48 0.02510 s), e 4.2e-8 above the reference (was
+#: 3.2e-7); at 64 spans 54 s, tau_E 0.02455 s, e 2.8e-9 above; stomatocyte-stokes 67 s (was a
+#: crawl, t = 0.497 s at a 1500 s cap), tau_E 0.05636 s (FEM 48: 0.05589 s), e 1.4e-7 above
+#: at the energy_tol stop; stomatocyte-membrane-stokes 54 s (was a crawl), tau_E 0.08105 s,
+#: e 5.6e-8 above
+SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
+                        "stomatocyte-membrane-stokes")
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
               ("pear-membrane-free", 48, 48), ("stomatocyte-l2", 48, 48),
@@ -170,9 +180,18 @@ def fem_settings(name: str) -> dict:
     return {"fem_mesh": None, "fem_pressure": None}
 
 
+def spline_settings(name: str) -> dict:
+    """The spline's mesh motion for a shipped scene: the stomatocyte under membrane viscosity
+    runs with the slaved parametrisation and the tension on every span
+    (``spline_ref.relaxation.SplineModel(slip=True)``, in place of the scene's mesh motion),
+    which has no slow tail (:data:`SLAVED_SPLINE_SCENES`); the rest keep the scene's own mesh."""
+    return {"spline_slip": name in SLAVED_SPLINE_SCENES}
+
+
 def _scene(name, spline_elements=None, fem_elements=None, max_wall=None):
     return {"kind": "scene", "scene": name, "spline_elements": spline_elements,
-            "fem_elements": fem_elements, "max_wall": max_wall, **fem_settings(name)}
+            "fem_elements": fem_elements, "max_wall": max_wall, **fem_settings(name),
+            **spline_settings(name)}
 
 
 def cases(level: str) -> list[dict]:
@@ -395,11 +414,10 @@ def _scene_case(case):
     if case.get("max_wall"):
         sc = dataclasses.replace(sc, integrator=dataclasses.replace(
             sc.integrator, max_wall=float(case["max_wall"])))
+    sc_spline = sc
     if case.get("spline_elements"):
-        sc_spline = dataclasses.replace(sc, discretization=dataclasses.replace(
-            sc.discretization, elements=case["spline_elements"]))
-    else:
-        sc_spline = sc
+        sc_spline = dataclasses.replace(sc_spline, discretization=dataclasses.replace(
+            sc_spline.discretization, elements=case["spline_elements"]))
     sc_fem, note = sc, None
     if case.get("fem_mesh") and case["fem_mesh"] != sc.discretization.mesh:
         sc_fem = dataclasses.replace(sc, discretization=dataclasses.replace(
@@ -419,7 +437,8 @@ def _scene_case(case):
                     "fem": _summary_keys(fs), "skipped": fs["status"],
                     "seconds": {"spline": 0.0, "fem": t1 - t0},
                     "tau_difference": None, "energy_difference": None, "max_distance": None}
-        ss = spline_run(sc_spline, out=Path(tmp) / "spline", quiet=True)
+        ss = spline_run(sc_spline, out=Path(tmp) / "spline", quiet=True,
+                        slip=bool(case.get("spline_slip")))
         t2 = time.perf_counter()
         out = {**case, "spline": _summary_keys(ss), "fem": _summary_keys(fs),
                "seconds": {"spline": t2 - t1, "fem": t1 - t0}}
@@ -541,8 +560,9 @@ def summarise(results: list[dict], out: Path) -> dict:
                                           else "") + (f" {f['mesh']}" if f.get("mesh") else "")
                    if f.get("elements") is not None else "-")
         rows.append([r["scene"],
-                     f"{s['elements']}/p{s['degree']}" if s.get("elements") is not None
-                     else "-", fem_res,
+                     f"{s['elements']}/p{s['degree']}"
+                     + (" slaved" if s.get("mesh") == "slaved" else "")
+                     if s.get("elements") is not None else "-", fem_res,
                      _status(s), _status(f), _fmt(s["relaxation_time"]),
                      _fmt(f["relaxation_time"]), _fmt(r.get("tau_difference")),
                      _fmt(end_tau.get(r["scene"])),
