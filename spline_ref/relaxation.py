@@ -546,7 +546,8 @@ class SplineModel:
     ``regrade``: whether a necked initial equilibrium is regraded (:func:`initial_curve`).
 
     ``slip=True``: the slaved parametrisation (:class:`SlavedSlip`) with the tension on every
-    span; it replaces the scene's mesh motion (the summary's mesh is "slaved"). The
+    span; it replaces the scene's mesh motion (the summary's mesh is "material + slaved slip",
+    the FEM's name for its own). The
     initial equilibrium is then the statics' penalised one, neither polished nor regraded: its
     parametrisation is near where the slip's E + w A is stationary (a polished start is far:
     the 24-span stomatocyte, polished to weight 1e-6, was slaved 30 steps without converging
@@ -563,7 +564,7 @@ class SplineModel:
         self.basis, P0, self.info = initial_curve(sc, regrade and not slip,
                                                   polish=False if slip else "auto")
         self.resolution = {"elements": self.basis.elements, "degree": self.basis.degree,
-                           "mesh": "slaved" if slip else sc.discretization.mesh}
+                           "mesh": "material + slaved slip" if slip else sc.discretization.mesh}
         self.y0 = P0
         self.volume = sc.physics.constrain_volume
         self.kw = dict(dissipation=names, C0=self.c0, volume=self.volume,

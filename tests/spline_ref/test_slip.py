@@ -142,7 +142,7 @@ def test_slaved_membrane_mode_decays_at_the_linearised_rate(tmp_path):
 def test_the_slip_replaces_the_scenes_mesh_motion():
     sc = Sc.loads(MODE.replace('degree = 5', 'degree = 5\nmesh = "adaptive"'))
     m = R.SplineModel(sc, slip=True)
-    assert m.resolution["mesh"] == "slaved" and not m.ale and m.slip is not None
+    assert m.resolution["mesh"] == "material + slaved slip" and not m.ale and m.slip is not None
     assert m.kw["coarsen"] == 1 and m.info["slaved"]["spacing"] == R.SLAVED_SPACING
     assert R.SplineModel(sc).resolution["mesh"] == "adaptive"
 
@@ -168,3 +168,19 @@ def test_slaved_stomatocyte_membrane_relaxes_without_the_tail():
     assert abs(s["relaxation_time"] / 0.0244 - 1.0) < 0.02
     assert s["energy_identity_error_cumulative"] < 1e-7
     assert s["area_error"] < 1e-10 and s["volume_error"] < 1e-10
+
+
+def test_an_under_resolved_slaved_run_is_reported_as_failed():
+    """At 24 spans the quenched stomatocyte's neck is under-resolved: the slip's
+    reparametrisations move the shape, the slip dissipates 0.29 of the energy and the run ends
+    8.9e-3 above the reference equilibrium (measured 51 s). The driver reports it as
+    "failed: slip share" (vesicle_common.driver.SLIP_SHARE_LIMIT), with no relaxation time.
+    Here only its first 0.02 s."""
+    from vesicle_common import driver
+
+    sc = Sc.load("stomatocyte-membrane")
+    sc = dataclasses.replace(sc, integrator=dataclasses.replace(sc.integrator, until=0.02))
+    s = R.run(sc, out=False, quiet=True, slip=True)
+    assert s["status"] == "failed: slip share", s["message"]
+    assert s["slip_dissipation_fraction"] > driver.SLIP_SHARE_LIMIT
+    assert s["relaxation_time"] is None and "refine" in s["message"]

@@ -69,6 +69,30 @@ QUICK_SCENES = ()
 #: 6.0e-9, 1.5e-11, 2.0e-7 at 48/48 (13 s, 81 s)). Pear-l2 at 24/24 misses by 4.5e-3, 4.3e-8,
 #: 1.5e-4 R0 (meets them at 48/48); the rest is left to "full"
 DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
+#: the scenes whose spline runs use the slaved parametrisation with the tension on every span
+#: (spline_settings). Measured 2026-12-24, spline alone at 48 spans (regraded adaptive mesh with
+#: the coarsened tension before): stomatocyte-membrane finished in 19 s (was 63 s and its slow
+#: tail), tau_E 0.02554 s (was 0.362 s; FEM 48 0.02510 s), e 4.2e-8 above the reference (was
+#: 3.2e-7); at 64 spans 54 s, tau_E 0.02455 s, e 2.8e-9 above; stomatocyte-stokes 67 s (was a
+#: crawl, t = 0.497 s at a 1500 s cap), tau_E 0.05636 s (FEM 48: 0.05589 s), e 1.4e-7 above
+#: at the energy_tol stop; stomatocyte-membrane-stokes 54 s (was a crawl), tau_E 0.08105 s,
+#: e 5.6e-8 above. Pairs, spline slaved / FEM P2+slaved+convex unless named (runs alone,
+#: compared offline with this module's distance): stomatocyte-membrane 64/64 (FEM P2/2+slaved+
+#: convex, 894 s): shapes 5.0e-6 R0, tau_E 0.02455 / 0.02492 s (1.5e-2), e 3.8e-8 apart;
+#: 96/64: shapes 4.6e-6 R0, tau 1.7e-2, e 4.0e-8 (spline 96: 580 s, tau_E 0.02451 s, e 9.3e-10
+#: above the reference at its stop); stomatocyte-stokes 48/48 (FEM 759 s): shapes 2.5e-5 R0,
+#: tau_E 0.05636 / 0.05589 s (8.4e-3), e 1.1e-7 apart. The shapes now meet 1e-4 R0; tau and e
+#: miss on the FEM's side: its flows end 3.9e-8 (64, Aitken e_inf) and 2.5e-7 (stokes 48, at
+#: the stop) above the reference, against its statics' 3.2e-9 (64) and 1.9e-8 (48), while the
+#: spline's slaved flows end at their statics' e (64: e_inf 1.9e-9 above, statics 1.9e-9). The
+#: likely cause is the FEM's flow mesh, adapted to the c0 = 0.2 start (its slip's spacing
+#: functional holds that node distribution); not its spacing weight alone: its slip Hessian at
+#: 48 elements has a near-null direction at every weight from 3 to 10 (smallest eigenvalue
+#: -1.2e-4 to -7e-5). The fitted tau_E depends on the end state's e_inf at the window's low end
+#: (1e-6 of the drop, 7e-9 here): the spline at 48 / 64 spans fits 0.02554 / 0.02455 s when
+#: stopped at energy_tol 1e-8 and 0.02572 / 0.02456 s at 1e-12
+SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
+                        "stomatocyte-membrane-stokes")
 #: full: these pairs too (besides every shipped scene at its own resolution), each solver's
 #: run with the wall limit set to FULL_MAX_WALL s. The stomatocytes since the spline's regraded
 #: start (spline_ref.relaxation.curvature_graded; measured 2026-12-22 at load ~3, spline / FEM
@@ -91,21 +115,13 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: feeds it is not separated. The FEM's runs at 48 (P2+slaved,
 #: whose P2 admits no stretching mode; P2/2+slaved, 595 s) fit tau_E 0.02515 / 0.02510 s, 3 %
 #: above the end state's 0.02440 s, and end 1.6e-7 above the reference e (P2/2: shapes 5.7e-5
-#: R0 from the spline's 48)
-#: the scenes whose spline runs use the slaved parametrisation with the tension on every span
-#: (spline_settings). Measured 2026-12-24, spline alone at 48 spans (regraded adaptive mesh with
-#: the coarsened tension before): stomatocyte-membrane finished in 19 s (was 63 s and its slow
-#: tail), tau_E 0.02554 s (was 0.362 s; FEM 48 0.02510 s), e 4.2e-8 above the reference (was
-#: 3.2e-7); at 64 spans 54 s, tau_E 0.02455 s, e 2.8e-9 above; stomatocyte-stokes 67 s (was a
-#: crawl, t = 0.497 s at a 1500 s cap), tau_E 0.05636 s (FEM 48: 0.05589 s), e 1.4e-7 above
-#: at the energy_tol stop; stomatocyte-membrane-stokes 54 s (was a crawl), tau_E 0.08105 s,
-#: e 5.6e-8 above
-SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
-                        "stomatocyte-membrane-stokes")
+#: R0 from the spline's 48). Since 2026-12-24 the spline runs the stomatocytes under local
+#: inextensibility with its slaved slip, which has no tail (SLAVED_SPLINE_SCENES, above)
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
               ("pear-membrane-free", 48, 48), ("stomatocyte-l2", 48, 48),
-              ("stomatocyte-membrane", 48, 48))
+              ("stomatocyte-membrane", 48, 48), ("stomatocyte-stokes", 48, 48),
+              ("stomatocyte-membrane-stokes", 48, 48))
 #: the wall limit of every "full" scene run, in place of the scene's own. It bounds the cost of
 #: ``--full``: it was 7200 s, and stomatocyte-membrane-free, which crawls in both solvers (spline
 #: at 24 spans: from t = 1.90 s steps of 1e-6 to 5e-6 s with two rejections per accepted step;
@@ -561,7 +577,7 @@ def summarise(results: list[dict], out: Path) -> dict:
                    if f.get("elements") is not None else "-")
         rows.append([r["scene"],
                      f"{s['elements']}/p{s['degree']}"
-                     + (" slaved" if s.get("mesh") == "slaved" else "")
+                     + (" slaved" if "slaved" in str(s.get("mesh")) else "")
                      if s.get("elements") is not None else "-", fem_res,
                      _status(s), _status(f), _fmt(s["relaxation_time"]),
                      _fmt(f["relaxation_time"]), _fmt(r.get("tau_difference")),
