@@ -631,6 +631,8 @@ class FemModel:
     """The FEM flow of a scene, in the form :func:`vesicle_common.driver.run` integrates."""
 
     solver = "fem"
+    #: the slaved slip is a reparametrisation: a larger share of the dissipation fails the run
+    slip_share_limit = driver.SLIP_SHARE_LIMIT
 
     def __init__(self, sc: Scene, elements: int | None = None, pressure: str | None = None,
                  mesh_time="default", force: str = "full"):

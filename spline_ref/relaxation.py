@@ -554,6 +554,8 @@ class SplineModel:
     and e rose by 9e-3), and the regraded one is no minimiser of A (K indefinite)."""
 
     solver = "spline"
+    #: the slaved slip is a reparametrisation: a larger share of the dissipation fails the run
+    slip_share_limit = driver.SLIP_SHARE_LIMIT
 
     def __init__(self, sc: Scene, regrade: bool = True, slip: bool = False):
         names = tuple(sc.physics.dissipation)

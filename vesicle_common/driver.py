@@ -61,8 +61,9 @@ those of (y, Q) alone.
 Stopping: ``until`` seconds, or "equilibrium": the relative change of e over one output interval
 falls below ``energy_tol``; a run so stopped whose shape is not stationary
 (:meth:`stationarity_residual` above :data:`STALL_RATIO` of its initial value) is reported as
-"stalled"; one whose slaved slip dissipated more than :data:`SLIP_SHARE_LIMIT` of the energy
-as "failed: slip share". ``max_steps`` and ``max_wall`` (wall time summed over resumes) end a
+"stalled"; one whose slip dissipated more than the model's ``slip_share_limit`` (if it has
+one: :data:`SLIP_SHARE_LIMIT` for both solvers' slaved slips) of the energy as "failed: slip
+share". ``max_steps`` and ``max_wall`` (wall time summed over resumes) end a
 run as failed.
 Output times are hit exactly (the step is shortened to land on them).
 
@@ -153,8 +154,9 @@ BODY_FLOOR = 1e-6
 #: its initial value has stalled, not relaxed (measured on the shipped scenes: <= 5.5e-4 for the
 #: runs that reach a sphere or prolate, 0.56 - 0.70 for a stalled stomatocyte)
 STALL_RATIO = 1e-2
-#: a finished run whose slaved slip (observe's W_slip) dissipated more than this share of the
-#: energy is "failed: slip share": the slip is a reparametrisation, shape preserving only to
+#: the limit a model whose slip is a reparametrisation declares as ``slip_share_limit`` (both
+#: solvers' slaved slips): a finished run whose slip (observe's W_slip) dissipated more than
+#: this share of the energy is "failed: slip share": the slip is shape preserving only to
 #: the discretisation's accuracy, and a large share means it moved the shape. Measured shares:
 #: stomatocyte-membrane, spline slaved, 24 / 48 / 64 / 96 spans 0.29 (e 8.9e-3 above the
 #: reference) / 1.4e-4 / 5.3e-6 / 7.4e-8; the FEM's P2+slaved+convex 0.27 at 24 elements and
@@ -669,12 +671,13 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
         final_branch = model.classify(yf)
     except Exception as exc:  # a degenerate curve: report, do not fail the summary
         final_branch = f"unclassifiable ({exc})"
-    if slip and status == "finished" and Q[-1] + QS[-1] > 0 \
-            and QS[-1] / (Q[-1] + QS[-1]) > SLIP_SHARE_LIMIT:
+    limit = getattr(model, "slip_share_limit", None)
+    if slip and limit is not None and status == "finished" and Q[-1] + QS[-1] > 0 \
+            and QS[-1] / (Q[-1] + QS[-1]) > limit:
         share = QS[-1] / (Q[-1] + QS[-1])
         status = "failed: slip share"
         message = (f"{message}; but the slaved slip dissipated {share:.2e} of the energy "
-                   f"(> {SLIP_SHARE_LIMIT:g}): its reparametrisations change the shape at this "
+                   f"(> {limit:g}): its reparametrisations change the shape at this "
                    f"resolution, so the end state is the discretisation's, not the flow's; "
                    f"refine")
     ok = status == "finished"

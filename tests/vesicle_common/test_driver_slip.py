@@ -148,3 +148,16 @@ def test_resume_refuses_a_checkpoint_of_the_other_kind(tmp_path):
     driver.run(SlipToy("absent"), scene(), tmp_path / "a", quiet=True)
     with pytest.raises(ValueError, match="slip"):
         driver.run(SlipToy(), scene(), tmp_path / "a", quiet=True, resume=True)
+
+
+def test_a_model_declaring_a_slip_share_limit_fails_above_it(tmp_path):
+    """The toy's slip takes 0.09 / 0.45 = 0.2 of every interval: finished without a declared
+    limit (above), "failed: slip share" with limit 0.1, finished with 0.3."""
+    low = SlipToy()
+    low.slip_share_limit = 0.1
+    s = driver.run(low, scene(), tmp_path / "low", quiet=True)
+    assert s["status"] == "failed: slip share" and "2.00e-01" in s["message"]
+    assert s["relaxation_time"] is None
+    high = SlipToy()
+    high.slip_share_limit = 0.3
+    assert driver.run(high, scene(), tmp_path / "high", quiet=True)["status"] == "finished"
