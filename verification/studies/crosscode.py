@@ -90,7 +90,9 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: 48 elements has a near-null direction at every weight from 3 to 10 (smallest eigenvalue
 #: -1.2e-4 to -7e-5). The fitted tau_E depends on the end state's e_inf at the window's low end
 #: (1e-6 of the drop, 7e-9 here): the spline at 48 / 64 spans fits 0.02554 / 0.02455 s when
-#: stopped at energy_tol 1e-8 and 0.02572 / 0.02456 s at 1e-12
+#: stopped at energy_tol 1e-8 and 0.02572 / 0.02456 s at 1e-12. The FEM at 64 (P2/2+slaved+
+#: convex) at 1e-12 (2530 s, 3966 steps) creeps from 3.94e-8 to 3.74e-8 above the reference
+#: between t = 0.45 and 2.2 s and fits 0.02556 s (0.02492 at 1e-8): a slow tail of its own
 SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
                         "stomatocyte-membrane-stokes")
 #: full: these pairs too (besides every shipped scene at its own resolution), each solver's
