@@ -543,13 +543,9 @@ class SlavedSlip:
     def convex_spacing(self, x, weights=SLAVED_CONVEX_SPACINGS) -> tuple[float, list]:
         """(the first spacing weight in ``weights`` whose slip Hessian K at x is positive
         definite, else the last; [(weight, smallest eigenvalue of K)] of those tried)."""
-        tried = []
-        for w in weights:
-            K = self._stiffness(x, spacing=w)[3]
-            tried.append((float(w), float(np.linalg.eigvalsh(0.5 * (K + K.T)).min())))
-            if tried[-1][1] > 0.0:
-                break
-        return tried[-1][0], tried
+        from vesicle_common.slip import convex_weight
+
+        return convex_weight(weights, lambda w: self._stiffness(x, spacing=w)[3])
 
     def __call__(self, x, q=None, G=None, time=None):
         """(s (ndof,), W_slip) at x; ``time`` overrides the relaxation time (1: a Newton step)."""

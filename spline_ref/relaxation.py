@@ -490,13 +490,9 @@ class SlavedSlip:
     def convex_spacing(self, P, weights=SLAVED_CONVEX_SPACINGS) -> tuple[float, list]:
         """(the first weight in ``weights`` whose K at P is positive definite, else the last;
         [(weight, smallest eigenvalue of K)] of those tried)."""
-        tried = []
-        for w in weights:
-            K = self.stiffness(P, spacing=w)[3]
-            tried.append((float(w), float(np.linalg.eigvalsh(0.5 * (K + K.T)).min())))
-            if tried[-1][1] > 0.0:
-                break
-        return tried[-1][0], tried
+        from vesicle_common.slip import convex_weight
+
+        return convex_weight(weights, lambda w: self.stiffness(P, spacing=w)[3])
 
     def __call__(self, P, geom=None, gradient=None, time=None):
         """(s (2n,), W_slip) at P; ``time`` overrides the relaxation time (1: a Newton step)."""

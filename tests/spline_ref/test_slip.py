@@ -184,3 +184,14 @@ def test_an_under_resolved_slaved_run_is_reported_as_failed():
     assert s["status"] == "failed: slip share", s["message"]
     assert s["slip_dissipation_fraction"] > driver.SLIP_SHARE_LIMIT
     assert s["relaxation_time"] is None and "refine" in s["message"]
+
+
+def test_convex_weight_takes_the_first_positive_definite_stiffness():
+    from vesicle_common.slip import convex_weight
+
+    K = lambda w: np.diag([w - 2.0, 1.0])  # noqa: E731
+    assert convex_weight((1.0, 3.0, 10.0), K) == (3.0, [(1.0, -1.0), (3.0, 1.0)])
+    w, tried = convex_weight((0.5, 1.0), K)
+    assert w == 1.0 and len(tried) == 2 and tried[-1][1] < 0  # none: the last one
+    with pytest.raises(ValueError):
+        convex_weight((), K)
