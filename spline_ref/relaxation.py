@@ -393,40 +393,34 @@ SLAVED_INITIAL_ITERATIONS = 30
 SLAVED_CONVEX_SPACINGS = (1e-2, 1e-1, 1.0, 10.0)
 
 
-def reparametrisation_directions(basis: SplineBasis, P, T=None) -> np.ndarray:
+def reparametrisation_directions(basis: SplineBasis, P, geom: Geometry | None = None
+                                 ) -> np.ndarray:
     """(2n, n - 2): for each interior B-spline N_j (N_j = 0 at both poles) the control points of
-    the L2 (du) projection of N_j(u) C'(u) onto the pole-regular splines (``T``, default
-    :func:`pole_map` without the translation pin): the infinitesimal reparametrisations
-    u -> u + N_j(u) of the curve, to the spline space's accuracy. Linear in P."""
-    n = basis.n
-    T = pole_map(n, fix_translation=False) if T is None else T
-    B0, B1 = _tables(basis)
-    w = basis.w.ravel()
-    Pm = np.asarray(P, dtype=float).reshape(2, n)
-    inner = B0[:, 1:n - 1]
-    loads = np.vstack([B0.T @ ((w * (B1 @ Pm[c]))[:, None] * inner) for c in (0, 1)])
-    return T @ np.linalg.solve(T.T @ _mass(basis) @ T, T.T @ loads)
+    the L2 (du) projection of N_j(u) C'(u) onto the pole-regular splines (:func:`pole_map`
+    without the translation pin): the infinitesimal reparametrisations u -> u + N_j(u) of the
+    curve, to the spline space's accuracy. Linear in P. The loads ∫ N_i N_j C' du are assembled
+    by :func:`spline_ref.functionals.assemble_matrix` (the r value paired with the r and z
+    rows, weighted by r' and z')."""
+    g = Geometry(basis, P) if geom is None else geom
+    d2f = np.zeros((6, 6) + g.r.shape)
+    d2f[0, 0], d2f[3, 0] = g.r1, g.z1
+    return _pole_projector(basis) @ F.assemble_matrix(g, d2f)[:, 1:basis.n - 1]
 
 
-_TABLES: dict = {}
+_PROJECTORS: dict = {}
 
 
-def _tables(basis: SplineBasis):
-    """(B0, B1) (elements * nquad, n): the basis and its u-derivative at the quadrature points."""
-    if basis not in _TABLES:
-        B = basis.evaluate(basis.u.ravel(), 1)
-        _TABLES[basis] = (B[0], B[1])
-    return _TABLES[basis]
-
-
-def _mass(basis: SplineBasis) -> np.ndarray:
-    """(2n, 2n) ∫ N_i N_k du on both coordinates."""
-    B0 = _tables(basis)[0]
-    M0 = B0.T @ (basis.w.ravel()[:, None] * B0)
-    n = basis.n
-    M = np.zeros((2 * n, 2 * n))
-    M[:n, :n] = M[n:, n:] = M0
-    return M
+def _pole_projector(basis: SplineBasis) -> np.ndarray:
+    """(2n, 2n) T (T^T M T)^-1 T^T, M = ∫ N_i N_k du on both coordinates, T the pole map
+    without the translation pin: load vector -> L2 projection (once per basis; M does not
+    depend on the curve)."""
+    if basis not in _PROJECTORS:
+        d2f = np.zeros((6, 6) + basis.u.shape)
+        d2f[0, 0] = d2f[3, 3] = 1.0
+        M = F.assemble_matrix(Geometry(basis, Dy.unit_sphere(basis)), d2f)
+        T = pole_map(basis.n, fix_translation=False)
+        _PROJECTORS[basis] = T @ np.linalg.solve(T.T @ M @ T, T.T)
+    return _PROJECTORS[basis]
 
 
 class SlavedSlip:
@@ -459,12 +453,13 @@ class SlavedSlip:
     def directions(self, P, geom: Geometry | None = None) -> np.ndarray:
         """(2n, k) Sc at P: directions with dS/dP . s = 0 (dV/dP . s = 0, d(int z dS)/dP . s
         = 0) exactly."""
-        from .dissipation import l2_normal, l2_tangential
+        from .dissipation import damping
 
         g = Geometry(self.basis, P) if geom is None else geom
         T = self.T
-        S = reparametrisation_directions(self.basis, P, T)
-        MT = T.T @ (l2_normal(g) + l2_tangential(g)) @ T
+        S = reparametrisation_directions(self.basis, P, g)
+        # the L2 mass ∫ U . V dS: the l2 damping with unit normal and tangential weights
+        MT = T.T @ damping(g, ("l2",), mu_hat=1.0, mu_tilde=1.0) @ T
         C = [F.area().gradient(g)] + ([F.volume().gradient(g)] if self.volume else [])
         comp = [T @ np.linalg.solve(MT, T.T @ c) for c in C]
         if self.translation:
@@ -584,7 +579,7 @@ class SplineModel:
             # invariant of the flow, restored with the global one (not under ALE motion, where
             # the control points are not material)
             self.local = (("membrane" in names or "stokes" in names) and not self.ale
-                          and LOCAL_PROJECTION)
+                          and not slip and LOCAL_PROJECTION)
             space = Dy.pressure_basis(self.basis, self.kw.get("drop", 1)) if self.local else None
             if slip:  # the slip moves the control points along the curve: no local projection
                 self._slave(names, P0)
@@ -594,7 +589,6 @@ class SplineModel:
 
     def _slave(self, names, P0):
         """Set up the slaved slip (SplineModel(slip=True)) and slave the initial state."""
-        self.local = False
         self.kw["coarsen"] = 1
         self.projection = Projection(self.basis, self.V_init if self.volume else None)
         stokes = "stokes" in names
@@ -662,7 +656,7 @@ class SplineModel:
             return stationarity_residual(self.basis, P, self.c0, self.volume)
         g = Geometry(self.basis, P)
         gE = self.energy.gradient(g)
-        T = pole_map(self.basis.n, fix_translation=False)
+        T = self.slip.T
         L = T.T @ Dy.flow_constraints(g, self.kw["dissipation"], volume=self.volume,
                                       coarsen=self.kw["coarsen"])
         lam = np.linalg.lstsq(L, -T.T @ gE, rcond=None)[0]

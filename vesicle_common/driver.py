@@ -671,10 +671,10 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
         final_branch = model.classify(yf)
     except Exception as exc:  # a degenerate curve: report, do not fail the summary
         final_branch = f"unclassifiable ({exc})"
+    # the slip's share of the dissipated energy (None without a slip)
+    share = float(QS[-1] / (Q[-1] + QS[-1])) if slip and Q[-1] + QS[-1] > 0 else None
     limit = getattr(model, "slip_share_limit", None)
-    if slip and limit is not None and status == "finished" and Q[-1] + QS[-1] > 0 \
-            and QS[-1] / (Q[-1] + QS[-1]) > limit:
-        share = QS[-1] / (Q[-1] + QS[-1])
+    if share is not None and limit is not None and status == "finished" and share > limit:
         status = "failed: slip share"
         message = (f"{message}; but the slaved slip dissipated {share:.2e} of the energy "
                    f"(> {limit:g}): its reparametrisations change the shape at this "
@@ -719,10 +719,9 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
     })
     if slip:  # the slip's share, and the identity with W alone (for information)
         per0, cum0, _ = identity_errors(E, Q)
-        total = Q[-1] + QS[-1]
         summary.update({
             "slip_dissipation": float(QS[-1]),
-            "slip_dissipation_fraction": float(QS[-1] / total) if total > 0 else None,
+            "slip_dissipation_fraction": share,
             "slip_dissipation_max_interval_fraction": _max_share(Q, QS),
             "energy_identity_error_without_slip": per0,
             "energy_identity_error_cumulative_without_slip": cum0,
