@@ -415,7 +415,19 @@ SLAVED_SUFFIX = "+slaved"
 #: sphere's softest slip mode has a stiffness of 3e-4 at 12 elements, -1e-3 at 24: no minimum)
 SLAVED_SPACING = 1.0
 #: eigenvalues of the slip's Hessian below this fraction of the largest are raised to it (and
-#: negative ones flipped) so that the slip metric is positive definite
+#: negative ones flipped) so that the slip metric is positive definite. The floor is a trade,
+#: measured on stomatocyte-membrane (P2/2+slaved+convex, spacing weight 10). The softest slip
+#: directions are node-slope (tangent-length) changes, which the spacing functional does not
+#: see: eigenvalues 6e-6 to 2e-3 (some slightly negative on the way) against a largest of
+#: 5e5 to 7e5 at 64 elements. A floored direction relaxes |eigenvalue| / floor times slower
+#: than 1 / SLAVED_TIME. With 1e-6 the initial slaving converges (8 Newton steps at 64
+#: elements, shape moved 9e-7 R0, W 0.249 -> 0.249) but the flow creeps along those
+#: directions at the end (e from 3.94e-8 to 3.74e-8 above the reference between 0.45 and
+#: 2.2 s, W_slip ~ -W). With 1e-12 the 48-element flow ends without a creep at its discrete
+#: minimiser (energy_tol 1e-12 after 0.6 s, 997 steps; e_ref + 1.5755e-7, the FEM statics
+#: on the flow's mesh 1.5752e-7), but the initial slaving does not converge in 30 steps and
+#: moves the shape by 1.0e-4 R0 at 64 elements (W 0.249 -> 2.67): the slope directions are
+#: not shape preserving and the quench c0 = 0.2 -> 0 moves their optimum far
 SLAVED_FLOOR = 1e-6
 #: Newton iterations of the initial slaving (the initial state's parametrisation is carried to
 #: the slaved one before the flow starts; its shape changes only by the slip's weak normal part)
