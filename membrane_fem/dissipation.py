@@ -93,13 +93,15 @@ def mu_tilde_for(dissipation) -> float:
     return 1.0 if tuple(dissipation) == ("l2",) else 0.0
 
 
-def coefficients(q, dissipation, mu_hat=1.0, mu=1.0) -> np.ndarray:
+def coefficients(q, dissipation, mu_hat=1.0, mu=1.0, mu_tilde=None) -> np.ndarray:
     """Sum of the local dissipations named in ``dissipation`` ("l2", "membrane"; the bulk fluid,
     "stokes", is not local: its damping D_st comes from :mod:`membrane_fem.stokes` and
-    :class:`membrane_fem.dynamics.FlowOperator` adds it)."""
+    :class:`membrane_fem.dynamics.FlowOperator` adds it). ``mu_tilde``: the L2 term's
+    tangential friction (default :func:`mu_tilde_for` times mu_hat)."""
     C = np.zeros((6, 6) + q.shape[1:])
     if "l2" in dissipation:
-        C += l2_coefficients(q, mu_hat, mu_tilde_for(dissipation) * mu_hat)
+        C += l2_coefficients(q, mu_hat, mu_tilde_for(dissipation) * mu_hat if mu_tilde is None
+                             else mu_tilde)
     if "membrane" in dissipation:
         C += membrane_coefficients(q, mu)
     return C

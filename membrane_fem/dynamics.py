@@ -135,7 +135,8 @@ class Flow:
     ``dissipation`` any of "l2", "membrane", "stokes"; ``c0`` the (quenched) spontaneous
     curvature; ``volume`` constrain the volume; viscosities mu_hat (L2), mu (membrane), mu_b
     (bulk); ``pressure`` the pressure space of the local inextensibility
-    (:func:`pressure_space`).
+    (:func:`pressure_space`); ``mu_tilde`` the artificial tangential L2 friction (default
+    :func:`membrane_fem.dissipation.mu_tilde_for` times mu_hat).
     """
 
     dissipation: tuple = ("l2",)
@@ -145,6 +146,7 @@ class Flow:
     mu: float = 1.0
     mu_b: float = 1.0
     pressure: str = DEFAULT_PRESSURE
+    mu_tilde: float | None = None
 
     def __post_init__(self):
         d = tuple(self.dissipation)
@@ -191,7 +193,8 @@ class FlowOperator:
         if self._local:
             # the full tuple: with "stokes" present the L2 term gets no artificial tangential
             # friction (the fluid fixes the tangential motion; dis.mu_tilde_for)
-            D += self.tab.matrix(dis.coefficients(q, f.dissipation, f.mu_hat, f.mu))
+            D += self.tab.matrix(dis.coefficients(q, f.dissipation, f.mu_hat, f.mu,
+                                                  f.mu_tilde))
         if self.stokes is not None:
             from membrane_fem.stokes import bulk_damping
 

@@ -118,7 +118,12 @@ E + P_s along Sc (its Hessian there, made positive definite). Derivation notes, 
   spline: verification.studies.crosscode.fem_settings;
 * a non-finite flow (a Newton iterate's overflow in the KKT solve) is raised as
   FloatingPointError so the implicit step is retried (stomatocyte-membrane at 48 elements ended
-  at t = 0.0747 s on a NaN in Radau's stage solve without it).
+  at t = 0.0747 s on a NaN in Radau's stage solve without it);
+* the L2 flow alone (``pressure = "+slaved"``, no tension space) gets the artificial tangential
+  friction :data:`vesicle_common.slip.SLAVED_L2_TANGENTIAL` mu_hat instead of mu_hat: the slip
+  carries the parametrisation, and the friction's tangential velocity only pulls the nodes off
+  its fixed point (at rest V = -s, W = -W_slip). Its rest condition is U = V + s = 0
+  (:meth:`FemModel.stationarity_residual`): no tension absorbs the tangential force.
 
 Measured (sphere + 0.2 P_2, membrane, volume free, to 0.06 s with outputs every 1e-3 s; the
 spline on this scene: tau_E = 5.616944e-2 tau at 24 spans, 5.616941e-2 at 48, e_inf 1 +
@@ -664,12 +669,16 @@ class FemModel:
                 raise ValueError(f"pressure {pressure or ''}{SLAVED_SUFFIX!r}: the slaved slip is "
                                  f"the mesh motion; it needs [discretization] mesh = "
                                  f"\"material\" and force = 'full'")
-            if not any(d in sc.physics.dissipation for d in ("membrane", "stokes")):
-                raise ValueError(f"{SLAVED_SUFFIX!r} is for local inextensibility (membrane "
-                                 f"viscosity or bulk fluid)")
         self.curve, x0, self.info = initial_curve(sc, elements)
+        visc = reduced_viscosities(sc)
+        if self.slaved and tuple(sc.physics.dissipation) == ("l2",):
+            # the slip carries the parametrisation; the artificial tangential friction only
+            # pulls the nodes off its fixed point (vesicle_common.slip.SLAVED_L2_TANGENTIAL)
+            from vesicle_common.slip import SLAVED_L2_TANGENTIAL
+
+            visc["mu_tilde"] = SLAVED_L2_TANGENTIAL * visc["mu_hat"]
         self.flow = Flow(dissipation=tuple(sc.physics.dissipation), c0=self.c0,
-                         volume=self.volume, **reduced_viscosities(sc),
+                         volume=self.volume, **visc,
                          **({} if pressure is None else {"pressure": pressure}))
         if force not in ("full", "normal"):
             raise ValueError(f"force must be 'full' or 'normal', got {force!r}")
@@ -763,6 +772,17 @@ class FemModel:
                 "W_slip": None if self.slip is None else self.slip(x)[1]}
 
     def stationarity_residual(self, y) -> float:
+        """|dE/dx + sigma dS/dx (- p dV/dx)| over constant multipliers; a slaved L2 flow (no
+        tension absorbs the tangential force): the rest condition U = V + s = 0, in the L2 mass
+        norm."""
+        if self.slip is not None and self.flow.dissipation == ("l2",):
+            from membrane_fem.dissipation import l2_coefficients
+
+            x = self.x(y)
+            fr = self.curve.free
+            U = self.velocity_slip(y)[0]
+            M = self.op.tab.matrix(l2_coefficients(self.curve.jet(x), 1.0, 1.0))[np.ix_(fr, fr)]
+            return float(np.sqrt(max(U @ M @ U, 0.0)))
         return stationarity_residual(self.curve, self.x(y), self.c0, self.volume)
 
     def classify(self, y) -> str:

@@ -538,7 +538,15 @@ class SplineModel:
 
     ``slip=True``: the slaved parametrisation (:class:`SlavedSlip`) with the tension on every
     span; it replaces the scene's mesh motion (the summary's mesh is "material + slaved slip",
-    the FEM's name for its own). The
+    the FEM's name for its own). The L2 flow alone has no tension: its artificial tangential
+    friction is raised to :data:`vesicle_common.slip.SLAVED_L2_TANGENTIAL` mu_hat (the slip
+    carries the parametrisation; the friction's tangential velocity would pull the control
+    points off the slip's fixed point) and its rest condition is U = V + s = 0. Measured on
+    stomatocyte-l2 (c0 0.2 -> 0, v = 0.55), which without the slip drifts in its
+    parametrisation after the shape has relaxed (fitted tau_E 0.0209 s at 48 spans, the scene
+    file): tau_E 4.857e-4 / 4.7460e-4 / 4.7397e-4 s at 48 / 64 / 96 spans (the end state's
+    tau / (2 gamma_1) = 4.777e-4 s), e 3.3e-8 / 1.8e-9 / 5.6e-11 above the reference, 26 /
+    53 / 158 s. The
     initial equilibrium is then the statics' penalised one, neither polished nor regraded: its
     parametrisation is near where the slip's E + w A is stationary (a polished start is far:
     the 24-span stomatocyte, polished to weight 1e-6, was slaved 30 steps without converging
@@ -588,8 +596,13 @@ class SplineModel:
                                              local=space, P0=P0)
 
     def _slave(self, names, P0):
-        """Set up the slaved slip (SplineModel(slip=True)) and slave the initial state."""
+        """Set up the slaved slip (SplineModel(slip=True)) and slave the initial state. An L2
+        flow (no tension) gets the tangential friction SLAVED_L2_TANGENTIAL mu_hat."""
+        from vesicle_common.slip import SLAVED_L2_TANGENTIAL
+
         self.kw["coarsen"] = 1
+        if names == ("l2",):
+            self.kw["mu_tilde"] = SLAVED_L2_TANGENTIAL * self.kw["mu_hat"]
         self.projection = Projection(self.basis, self.V_init if self.volume else None)
         stokes = "stokes" in names
         self.slip = SlavedSlip(self.basis, self.volume or stokes,
@@ -654,6 +667,14 @@ class SplineModel:
         1.73 at the start, stomatocyte-membrane at 48 spans, constant over the last 0.2 s)."""
         if self.slip is None:
             return stationarity_residual(self.basis, P, self.c0, self.volume)
+        if self.kw["dissipation"] == ("l2",):
+            # no tension absorbs the tangential force: the rest condition is U = V + s = 0,
+            # measured in the L2 mass norm
+            U = self.velocity_slip(P)[0]
+            from .dissipation import damping
+
+            M = damping(Geometry(self.basis, P), ("l2",), mu_hat=1.0, mu_tilde=1.0)
+            return float(np.sqrt(max(U @ M @ U, 0.0)))
         g = Geometry(self.basis, P)
         gE = self.energy.gradient(g)
         T = self.slip.T

@@ -307,8 +307,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="checkpoint every S seconds of wall time (default 30)")
     x.add_argument("--no-surfaces", action="store_true", help="do not write the VTU series")
     x.add_argument("--slip", action="store_true",
-                   help="spline: the tension on every span with a slaved parametrisation, in "
-                        "place of the scene's mesh motion")
+                   help="spline: a slaved parametrisation in place of the scene's mesh motion "
+                        "(with the tension on every span under local inextensibility; the L2 "
+                        "flow with a stiff artificial tangential friction)")
     x.set_defaults(func=cmd_relax)
 
     s = sub.add_parser("scenes", help="list the shipped scenes with their descriptions")

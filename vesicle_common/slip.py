@@ -1,10 +1,18 @@
 """What both solvers' slaved parametrisations share (spline_ref.relaxation.SlavedSlip,
-membrane_fem.relaxation.SlavedSlip): the choice of the slip's spacing weight."""
+membrane_fem.relaxation.SlavedSlip): the choice of the slip's spacing weight, and the
+tangential friction of a slaved L2 flow."""
 from __future__ import annotations
 
 from typing import Callable, Iterable
 
 import numpy as np
+
+
+#: a slaved L2 flow (L2 dissipation alone, with the slip): the artificial tangential L2 friction
+#: mu_tilde in units of mu_hat (1 without the slip, the seed's choice). The slip carries the
+#: parametrisation; the friction's tangential velocity only pulls the nodes off the slip's fixed
+#: point (a tug of war: at rest V = -s, W = -W_slip), by an amount that falls as 1 / mu_tilde
+SLAVED_L2_TANGENTIAL = 1e3
 
 
 def convex_weight(weights: Iterable[float], stiffness: Callable[[float], np.ndarray]

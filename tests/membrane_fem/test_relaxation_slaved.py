@@ -111,11 +111,10 @@ def test_initial_slaving_changes_the_shape_little():
     assert abs(fn.area(m.curve, m.x(m.y0)) / (4 * np.pi) - 1.0) < 1e-14
 
 
-def test_refuses_the_slip_without_local_inextensibility_or_with_ale():
-    with pytest.raises(ValueError):
-        FemModel(loads(mode_scene(diss="l2", until=1e-3, every=1e-4, amp=0.01, n=8)),
-                 pressure="P2+slaved")
-    with pytest.raises(ValueError):
+def test_refuses_the_slip_with_ale():
+    """The slip is the mesh motion: an ALE mesh is refused (the L2 flow alone is accepted since
+    2026-12-24: test_slip_identity.test_slaved_l2_mode_decays_at_the_linearised_rate)."""
+    with pytest.raises(ValueError, match="mesh"):
         FemModel(loads(mode_scene(diss="membrane", until=1e-3, every=1e-4, amp=0.01, n=8,
                                   mesh="normal")), pressure="P2+slaved")
 

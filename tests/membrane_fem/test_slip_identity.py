@@ -131,3 +131,25 @@ def test_a_non_finite_velocity_is_raised_for_the_newton_iteration():
     with pytest.raises(FloatingPointError):
         m.velocity_slip(m.y0)
     assert FloatingPointError in STAGE_ERRORS
+
+
+def test_slaved_l2_mode_decays_at_the_linearised_rate(tmp_path):
+    """Sphere + 1e-2 P_2, the L2 flow alone with the slaved slip ("+slaved"), 12 elements, to
+    0.5 tau: the artificial tangential friction is SLAVED_L2_TANGENTIAL mu_hat, the rest
+    condition U = 0. gamma_2 = 24 / tau. Measured: the energy fit 24.0022 (9.3e-5 high; 24
+    elements 23.9959, the spline's slaved 24 spans 23.9953: the window's nonlinearity), e_inf
+    1 + 6.9e-12 (without the slip 1 + 5.9e-11), identity cumulative 2.6e-9, per interval
+    1.2e-7, the slip's share 3.1e-6, stationarity ratio 7.4e-6; 4.5 s."""
+    from membrane_fem.relaxation import run
+    from vesicle_common.slip import SLAVED_L2_TANGENTIAL
+
+    sc = loads(mode_scene(diss="l2", until=0.005, every=1e-4, amp=1e-2, n=12))
+    m = FemModel(sc, pressure="+slaved")
+    assert m.flow.mu_tilde == SLAVED_L2_TANGENTIAL * m.flow.mu_hat
+    s = run(sc, out=tmp_path, quiet=True, pressure="+slaved")
+    assert s["status"] == "finished" and s["stationarity_residual_ratio"] < 1e-4
+    assert abs(1.0 / (2.0 * s["relaxation_time_reduced"]) / 24.0 - 1.0) < 1e-3
+    assert s["final_energy"] - 1.0 < 1e-10
+    assert s["energy_identity_error_cumulative"] < 1e-7
+    assert s["energy_identity_error"] < 1e-6
+    assert abs(s["slip_dissipation_fraction"]) < 1e-5

@@ -139,6 +139,38 @@ def test_slaved_membrane_mode_decays_at_the_linearised_rate(tmp_path):
     assert s["area_error"] < 1e-10
 
 
+def test_slaved_l2_mode_decays_at_the_linearised_rate(tmp_path):
+    """Sphere + 1e-2 P_2 under the L2 flow alone with the slaved slip, 24 spans, to 0.5 tau
+    (e - e_inf falls by e^-24); gamma_2 = 24 / tau. The artificial tangential friction is
+    SLAVED_L2_TANGENTIAL mu_hat and the rest condition is U = 0. Measured: the amplitude decays
+    at 23.99977 (9.6e-6 low; 12 spans 4.4e-4 low, without the slip 3.7e-4), the energy fit
+    23.9953 (the window's nonlinearity: the same without the slip); identity cumulative 1.8e-8,
+    per interval 1.5e-7; the slip's share 5.6e-11; stationarity ratio 7.4e-6; 2.1 s."""
+    from vesicle_common.slip import SLAVED_L2_TANGENTIAL
+
+    txt = (MODE.replace('dissipation = ["membrane"]', 'dissipation = ["l2"]')
+           .replace("elements = 12", "elements = 24").replace("until = 0.06", "until = 0.005")
+           .replace("every = 5e-4", "every = 1e-4"))
+    sc = Sc.loads(txt)
+    m = R.SplineModel(sc, slip=True)
+    assert m.kw["mu_tilde"] == SLAVED_L2_TANGENTIAL * m.kw["mu_hat"]
+    s = R.run(sc, out=tmp_path, quiet=True, slip=True)
+    assert s["status"] == "finished" and s["stationarity_residual_ratio"] < 1e-4
+    gamma = Dy.reference_rate(2, ("l2",))
+    assert gamma == 24.0
+    d = np.load(tmp_path / "trajectory.npz")
+    b = SplineBasis(24, 5)
+    a2 = np.array([Dy.legendre_amplitudes(b, P, 2)[2] for P in d["state"]])
+    t = d["times_reduced"]
+    sel = (a2 < 1e-2 * a2[0]) & (a2 > 1e-5 * a2[0])
+    assert sel.sum() >= 20
+    assert abs(-np.polyfit(t[sel], np.log(a2[sel]), 1)[0] / gamma - 1.0) < 1e-4
+    assert s["energy_identity_error_cumulative"] < 1e-7
+    assert s["energy_identity_error"] < 1e-6
+    assert abs(s["slip_dissipation_fraction"]) < 1e-8
+    assert s["area_error"] < 1e-10
+
+
 def test_the_slip_replaces_the_scenes_mesh_motion():
     sc = Sc.loads(MODE.replace('degree = 5', 'degree = 5\nmesh = "adaptive"'))
     m = R.SplineModel(sc, slip=True)
