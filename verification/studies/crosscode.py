@@ -92,9 +92,20 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: (1e-6 of the drop, 7e-9 here): the spline at 48 / 64 spans fits 0.02554 / 0.02455 s when
 #: stopped at energy_tol 1e-8 and 0.02572 / 0.02456 s at 1e-12. The FEM at 64 (P2/2+slaved+
 #: convex) at 1e-12 (2530 s, 3966 steps) creeps from 3.94e-8 to 3.74e-8 above the reference
-#: between t = 0.45 and 2.2 s and fits 0.02556 s (0.02492 at 1e-8): a slow tail of its own
+#: between t = 0.45 and 2.2 s and fits 0.02556 s (0.02492 at 1e-8): a slow tail of its own.
+#: Measured 2026-12-24: that end state is the FEM statics' minimiser on the flow's mesh (the
+#: c0 = 0 statics by continuation on the c0 = 0.2 mesh: 3.75e-8 above the reference at 64
+#: elements, 1.575e-7 at 48), and the creep is the slip's floored slope directions
+#: (membrane_fem.relaxation.SLAVED_FLOOR).
+#: stomatocyte-l2 since 2026-12-24 (the slaved L2 flow, vesicle_common.slip.SLAVED_L2_
+#: TANGENTIAL): the spline's parametrisation drift is gone (fitted tau_E 4.857e-4 / 4.7460e-4 /
+#: 4.7397e-4 s at 48 / 64 / 96 spans against 0.0209 s before; the end state's 4.777e-4 s; e
+#: 3.3e-8 / 1.8e-9 / 5.6e-11 above the reference). The FEM's slaved L2 flow at 48 elements
+#: (444 s) still creeps at the end (e from 1.89e-7 at 6 ms to 1.60e-7 at 36 ms; fitted tau_E
+#: 3.65e-3 s, against 0.158 s unslaved). Shapes 48/48 4.6e-5 R0 (1.5e-5 aligned; unslaved
+#: 1.2e-4), e 1.3e-7 apart (unslaved 4.0e-8)
 SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
-                        "stomatocyte-membrane-stokes")
+                        "stomatocyte-membrane-stokes", "stomatocyte-l2")
 #: full: these pairs too (besides every shipped scene at its own resolution), each solver's
 #: run with the wall limit set to FULL_MAX_WALL s. The stomatocytes since the spline's regraded
 #: start (spline_ref.relaxation.curvature_graded; measured 2026-12-22 at load ~3, spline / FEM
@@ -191,6 +202,8 @@ def fem_settings(name: str) -> dict:
     from vesicle_common.scenes import load
 
     d = load(name).physics.dissipation
+    if name == "stomatocyte-l2":  # the slaved L2 flow (SLAVED_SPLINE_SCENES)
+        return {"fem_mesh": "material", "fem_pressure": "+slaved+convex"}
     if "membrane" in d or "stokes" in d:
         if name.startswith("stomatocyte"):
             return {"fem_mesh": "material", "fem_pressure": "P2+slaved+convex"}
@@ -199,10 +212,11 @@ def fem_settings(name: str) -> dict:
 
 
 def spline_settings(name: str) -> dict:
-    """The spline's mesh motion for a shipped scene: the stomatocyte under membrane viscosity
-    runs with the slaved parametrisation and the tension on every span
-    (``spline_ref.relaxation.SplineModel(slip=True)``, in place of the scene's mesh motion),
-    which has no slow tail (:data:`SLAVED_SPLINE_SCENES`); the rest keep the scene's own mesh."""
+    """The spline's mesh motion for a shipped scene: the stomatocytes under local
+    inextensibility run with the slaved parametrisation and the tension on every span, and
+    stomatocyte-l2 with the slaved L2 flow (``spline_ref.relaxation.SplineModel(slip=True)``,
+    in place of the scene's mesh motion), which have no slow tail (:data:`SLAVED_SPLINE_SCENES`);
+    the rest keep the scene's own mesh."""
     return {"spline_slip": name in SLAVED_SPLINE_SCENES}
 
 
