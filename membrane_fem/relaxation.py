@@ -420,20 +420,27 @@ SLAVED_SUFFIX = "+slaved"
 #: sphere's softest slip mode has a stiffness of 3e-4 at 12 elements, -1e-3 at 24: no minimum)
 SLAVED_SPACING = 1.0
 #: eigenvalues of the slip's Hessian below this fraction of the largest are raised to it (and
-#: negative ones flipped) so that the slip metric is positive definite. The floor is a trade,
-#: measured on stomatocyte-membrane (P2/2+slaved+convex, spacing weight 10). The softest slip
-#: directions are node-slope (tangent-length) changes, which the spacing functional does not
-#: see: eigenvalues 6e-6 to 2e-3 (some slightly negative on the way) against a largest of
-#: 5e5 to 7e5 at 64 elements. A floored direction relaxes |eigenvalue| / floor times slower
-#: than 1 / SLAVED_TIME. With 1e-6 the initial slaving converges (8 Newton steps at 64
-#: elements, shape moved 9e-7 R0, W 0.249 -> 0.249) but the flow creeps along those
-#: directions at the end (e from 3.94e-8 to 3.74e-8 above the reference between 0.45 and
-#: 2.2 s, W_slip ~ -W). With 1e-12 the 48-element flow ends without a creep at its discrete
-#: minimiser (energy_tol 1e-12 after 0.6 s, 997 steps; e_ref + 1.5755e-7, the FEM statics
-#: on the flow's mesh 1.5752e-7), but the initial slaving does not converge in 30 steps and
-#: moves the shape by 1.0e-4 R0 at 64 elements (W 0.249 -> 2.67): the slope directions are
-#: not shape preserving and the quench c0 = 0.2 -> 0 moves their optimum far
-SLAVED_FLOOR = 1e-6
+#: negative ones flipped) so that the slip metric is positive definite. A floored direction
+#: relaxes |eigenvalue| / floor times slower than 1 / SLAVED_TIME, so the floor only guards
+#: round-off. Measured on stomatocyte-membrane (P2/2+slaved+convex, spacing weight 10): the
+#: softest slip directions at the end are node-slope (tangent-length) changes, which the
+#: spacing functional does not see, eigenvalues 1.6e-5 to 1.9e-3 against a largest of 6.7e5
+#: (64 elements). The former floor 1e-6 raised them to 0.67 and the flow crept along them (e
+#: from 3.94e-8 to 3.74e-8 above the reference between 0.45 and 2.2 s, 3966 steps, W_slip ~
+#: -W; fitted tau_E 0.02556 s). With 1e-12 (and SLAVED_POLE_STIFFNESS) the 48-element run
+#: ends at energy_tol 1e-12 after 0.7 s (450 steps, 288 s) at e_ref + 1.5755e-7, the FEM
+#: statics' minimiser on the flow's mesh (spacing weight 10: 1.5752e-7), fitted tau_E 0.024874 s
+SLAVED_FLOOR = 1e-12
+#: the two pole slope directions (the tangent lengths at the poles) are near-null and
+#: indefinite directions of the slip's Hessian on a quenched start: at floor 1e-12 the initial
+#: slaving of stomatocyte-membrane ran along them (30 steps without converging, the shape moved
+#: by 1.0e-4 R0 near the south pole at 48, 64 and 96 elements, W 0.249 -> 1.8). Dropping them
+#: locks the membrane flow (the sphere mode at 12 elements ends 1 + 5.9e-8 instead of 1 +
+#: 8.7e-11: [ker L^T, Sc] is two short). Instead the slip's metric gets this stiffness, a
+#: fraction of the largest diagonal entry of K, along the pole slope DOFs: a metric term only,
+#: it does not move the slip's fixed point. Measured at 48 elements: the initial slaving
+#: converges in 3 steps and moves the shape by 4.7e-6 R0 (the same at 1e-4)
+SLAVED_POLE_STIFFNESS = 1e-6
 #: Newton iterations of the initial slaving (the initial state's parametrisation is carried to
 #: the slaved one before the flow starts; its shape changes only by the slip's weak normal part)
 SLAVED_INITIAL_ITERATIONS = 30
@@ -501,17 +508,22 @@ class SlavedSlip:
     directions`) plus small compensations (the L2 representatives M^-1 dS/dx, M^-1 dV/dx and,
     with the translation constraint, a rigid z shift) combined so that dS/dx . s = 0 (and
     dV/dx . s = 0, d(int z dS)/dx . s = 0) exactly; a minimises (time/2) a^T K a +
-    dF/dx . Sc a, F = E + ``spacing`` P_s, K the Hessian of F on Sc made positive definite (:data:`SLAVED_FLOOR`):
+    dF/dx . Sc a, F = E + ``spacing`` P_s, K the Hessian of F on Sc with a stiffness along the
+    pole slope DOFs (:data:`SLAVED_POLE_STIFFNESS`), made positive definite (:data:`SLAVED_FLOOR`):
     a Newton step per ``time`` (reduced). Then dE/dt = -2 W - 2 W_slip with W_slip =
     -(1/2) dE/dx . s (:meth:`FemModel.observe`; the driver integrates it, :meth:`FemModel.
     velocity_slip`)."""
 
     def __init__(self, op, volume: bool, time: float | None = None,
-                 spacing: float | None = None, floor: float | None = None):
+                 spacing: float | None = None, floor: float | None = None,
+                 pole_stiffness: float | None = None):
         self.op, self.curve, self.volume = op, op.curve, volume
         self.time = SLAVED_TIME if time is None else time
         self.spacing = SLAVED_SPACING if spacing is None else spacing
         self.floor = SLAVED_FLOOR if floor is None else floor
+        self.pole_stiffness = SLAVED_POLE_STIFFNESS if pole_stiffness is None else pole_stiffness
+        free = {int(d): i for i, d in enumerate(self.curve.free)}
+        self._pole_rows = [free[int(self.curve.r_slope[0])], free[int(self.curve.r_slope[-1])]]
         self.D2 = node_second_derivatives(self.curve)
         self.ez = np.zeros(self.curve.ndof)
         self.ez[self.curve.z_value] = 1.0
@@ -568,7 +580,12 @@ class SlavedSlip:
         """(s (ndof,), W_slip) at x; ``time`` overrides the relaxation time (1: a Newton step)."""
         fr, curve = self.curve.free, self.curve
         Sc, gE, gS, K = self._stiffness(x, q, G)
-        lam, Q = np.linalg.eigh(0.5 * (K + K.T))
+        K = 0.5 * (K + K.T)
+        if self.pole_stiffness:
+            B = Sc[self._pole_rows]  # the pole slope DOFs' rows of the directions
+            K = K + (self.pole_stiffness * float(np.abs(np.diag(K)).max())
+                     / max(float(np.max(np.sum(B * B, axis=1))), 1e-300)) * (B.T @ B)
+        lam, Q = np.linalg.eigh(K)
         lam = np.maximum(np.abs(lam), self.floor * np.abs(lam).max())
         a = -(Q @ ((Q.T @ gS) / lam)) / (self.time if time is None else time)
         s = np.zeros(curve.ndof)
