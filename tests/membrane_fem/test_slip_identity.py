@@ -111,6 +111,24 @@ def test_convex_spacing_stops_the_runaway_initial_slaving():
         FemModel(sc, 8, "P2+slaved+nonsense")
 
 
+def test_the_pole_stiffness_keeps_the_quenched_initial_slaving_in_place(monkeypatch):
+    """stomatocyte-membrane (c0 0.2 -> 0), 24 elements, floor SLAVED_FLOOR = 1e-12: the two pole
+    slope directions are near-null and indefinite, and without SLAVED_POLE_STIFFNESS the
+    initial slaving runs along them (measured: W 0.249 -> 1.227, e down 6.4e-6); with it W
+    stays at 0.252 (e down 2.3e-7)."""
+    from membrane_fem import relaxation as FR
+
+    assert FR.SLAVED_FLOOR == 1e-12 and FR.SLAVED_POLE_STIFFNESS > 0.0
+    sc = _stomatocyte()
+    _, x0, _ = FR.initial_curve(sc, 24)
+    W0 = None
+    for stiff, lo, hi in ((FR.SLAVED_POLE_STIFFNESS, 0.98, 1.03), (0.0, 3.0, np.inf)):
+        monkeypatch.setattr(FR, "SLAVED_POLE_STIFFNESS", stiff)
+        m = FemModel(sc, 24, "P2+slaved+convex")
+        W0 = m.op.velocity(x0)[2] if W0 is None else W0
+        assert lo < m.observe(m.y0)["W"] / W0 < hi, stiff
+
+
 def test_a_non_finite_velocity_is_raised_for_the_newton_iteration():
     """A non-finite flow (an implicit step's wild iterate) raises FloatingPointError, one of
     the integrators' STAGE_ERRORS, so the Newton iteration fails and the step is retried; a
