@@ -95,15 +95,22 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: between t = 0.45 and 2.2 s and fits 0.02556 s (0.02492 at 1e-8): a slow tail of its own.
 #: Measured 2026-12-24: that end state is the FEM statics' minimiser on the flow's mesh (the
 #: c0 = 0 statics by continuation on the c0 = 0.2 mesh: 3.75e-8 above the reference at 64
-#: elements, 1.575e-7 at 48), and the creep is the slip's floored slope directions
-#: (membrane_fem.relaxation.SLAVED_FLOOR).
+#: elements, 1.575e-7 at 48), and the creep was the slip's floored slope directions
+#: (membrane_fem.relaxation.SLAVED_FLOOR, now 1e-12 with SLAVED_POLE_STIFFNESS). Since then
+#: the FEM at 64 (energy_tol 1e-12) ends at that minimiser without a creep (1309 steps, 1079 s,
+#: e_inf 3.749e-8 above the reference), fitted tau_E 0.024582 s: 7.9e-4 from the spline's 64
+#: spans at the same energy_tol (0.024563 s; 96 spans 0.024509), shapes 4.0e-6 R0 apart, e
+#: 3.6e-8 apart (the FEM's flow mesh).
 #: stomatocyte-l2 since 2026-12-24 (the slaved L2 flow, vesicle_common.slip.SLAVED_L2_
 #: TANGENTIAL): the spline's parametrisation drift is gone (fitted tau_E 4.857e-4 / 4.7460e-4 /
-#: 4.7397e-4 s at 48 / 64 / 96 spans against 0.0209 s before; the end state's 4.777e-4 s; e
-#: 3.3e-8 / 1.8e-9 / 5.6e-11 above the reference). The FEM's slaved L2 flow at 48 elements
-#: (444 s) still creeps at the end (e from 1.89e-7 at 6 ms to 1.60e-7 at 36 ms; fitted tau_E
-#: 3.65e-3 s, against 0.158 s unslaved). Shapes 48/48 4.6e-5 R0 (1.5e-5 aligned; unslaved
-#: 1.2e-4), e 1.3e-7 apart (unslaved 4.0e-8)
+#: 4.7397e-4 / 4.7396e-4 s at 48 / 64 / 96 / 128 spans against 0.0209 s before; the end
+#: state's 4.777e-4 s; e 3.3e-8 / 1.8e-9 / 5.6e-11 / 1.9e-11 above the reference; 26 / 53 /
+#: 158 / 472 s). The FEM's slaved L2 flow at 48 elements crept at the end with the former
+#: floor (e from 1.89e-7 at 6 ms to 1.60e-7 at 36 ms; fitted tau_E 3.65e-3 s, against 0.158 s
+#: unslaved); with floor 1e-12 and the pole stiffness it ends at its flow-mesh minimiser
+#: (1.575e-7 above, energy_tol 1e-12, 575 steps, 364 s), fitted tau_E 4.811e-4 s (1.5e-2 from
+#: the spline's 128). Shapes 48/48 with the former floor 4.6e-5 R0 (1.5e-5 aligned; unslaved
+#: 1.2e-4)
 SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
                         "stomatocyte-membrane-stokes", "stomatocyte-l2")
 #: full: these pairs too (besides every shipped scene at its own resolution), each solver's
