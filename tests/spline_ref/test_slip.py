@@ -114,6 +114,17 @@ every = 5e-4
 """
 
 
+def _amplitude_rate(d, spans):
+    """The decay rate (1/tau) of the P_2 amplitude of a trajectory ``d`` on ``spans`` degree-5
+    spans, fitted where it has fallen to 1e-2 .. 1e-5 of its start (at least 20 outputs)."""
+    b = SplineBasis(spans, 5)
+    a2 = np.array([Dy.legendre_amplitudes(b, P, 2)[2] for P in d["state"]])
+    t = d["times_reduced"]
+    sel = (a2 < 1e-2 * a2[0]) & (a2 > 1e-5 * a2[0])
+    assert sel.sum() >= 20
+    return -np.polyfit(t[sel], np.log(a2[sel]), 1)[0]
+
+
 def test_slaved_membrane_mode_decays_at_the_linearised_rate(tmp_path):
     """Sphere + 1e-2 P_2 under membrane viscosity, the tension on every span and the slaved
     slip, 12 spans, to 1.2 tau (e - e_inf falls by e^-21). gamma_2 = 9 / tau
@@ -126,12 +137,7 @@ def test_slaved_membrane_mode_decays_at_the_linearised_rate(tmp_path):
     gamma = Dy.reference_rate(2, ("membrane",))
     assert abs(1.0 / (2.0 * s["relaxation_time_reduced"]) / gamma - 1.0) < 1e-3
     d = np.load(tmp_path / "trajectory.npz")
-    b = SplineBasis(12, 5)
-    a2 = np.array([Dy.legendre_amplitudes(b, P, 2)[2] for P in d["state"]])
-    t = d["times_reduced"]
-    sel = (a2 < 1e-2 * a2[0]) & (a2 > 1e-5 * a2[0])
-    assert sel.sum() >= 20
-    assert abs(-np.polyfit(t[sel], np.log(a2[sel]), 1)[0] / gamma - 1.0) < 5e-4
+    assert abs(_amplitude_rate(d, 12) / gamma - 1.0) < 5e-4
     assert s["energy_identity_error_cumulative"] < 1e-7
     assert s["energy_identity_error"] < 1e-6
     assert 0.0 <= s["slip_dissipation_fraction"] < 1e-6
@@ -159,12 +165,7 @@ def test_slaved_l2_mode_decays_at_the_linearised_rate(tmp_path):
     gamma = Dy.reference_rate(2, ("l2",))
     assert gamma == 24.0
     d = np.load(tmp_path / "trajectory.npz")
-    b = SplineBasis(24, 5)
-    a2 = np.array([Dy.legendre_amplitudes(b, P, 2)[2] for P in d["state"]])
-    t = d["times_reduced"]
-    sel = (a2 < 1e-2 * a2[0]) & (a2 > 1e-5 * a2[0])
-    assert sel.sum() >= 20
-    assert abs(-np.polyfit(t[sel], np.log(a2[sel]), 1)[0] / gamma - 1.0) < 1e-4
+    assert abs(_amplitude_rate(d, 24) / gamma - 1.0) < 1e-4
     assert s["energy_identity_error_cumulative"] < 1e-7
     assert s["energy_identity_error"] < 1e-6
     assert abs(s["slip_dissipation_fraction"]) < 1e-8
