@@ -108,9 +108,13 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: 158 / 472 s). The FEM's slaved L2 flow at 48 elements crept at the end with the former
 #: floor (e from 1.89e-7 at 6 ms to 1.60e-7 at 36 ms; fitted tau_E 3.65e-3 s, against 0.158 s
 #: unslaved); with floor 1e-12 and the pole stiffness it ends at its flow-mesh minimiser
-#: (1.575e-7 above, energy_tol 1e-12, 575 steps, 364 s), fitted tau_E 4.811e-4 s (1.5e-2 from
-#: the spline's 128). Shapes 48/48 with the former floor 4.6e-5 R0 (1.5e-5 aligned; unslaved
-#: 1.2e-4)
+#: (1.575e-7 above, energy_tol 1e-12, 575 steps, 364 s), fitted tau_E 4.811e-4 s; at 64
+#: elements 4.8090e-4 s (3.74e-8 above, 898 steps, 1343 s): the FEM's tau_E converges 1.5e-2
+#: above the spline's. Its excess over e_inf is 1.1 % / 4 % above the spline's at 2 / 3 ms
+#: (both solvers' 48 and 64 alike), and its slip does about 1e-4 of the dissipation (48: 9.9e-5,
+#: 64: -1.6e-4; the spline's 128: 1.3e-8), of the order of the excess at the fit window's low
+#: end: the FEM slip's shape work is the suspect, not checked. Shapes 48/48 3.5e-5 R0 (1.2e-5
+#: aligned; unslaved 1.2e-4), e 1.2e-7 apart (the FEM's flow mesh)
 SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
                         "stomatocyte-membrane-stokes", "stomatocyte-l2")
 #: full: these pairs too (besides every shipped scene at its own resolution), each solver's
