@@ -427,9 +427,11 @@ SLAVED_SPACING = 1.0
 #: spacing functional does not see, eigenvalues 1.6e-5 to 1.9e-3 against a largest of 6.7e5
 #: (64 elements). The former floor 1e-6 raised them to 0.67 and the flow crept along them (e
 #: from 3.94e-8 to 3.74e-8 above the reference between 0.45 and 2.2 s, 3966 steps, W_slip ~
-#: -W; fitted tau_E 0.02556 s). With 1e-12 (and SLAVED_POLE_STIFFNESS) the 48-element run
-#: ends at energy_tol 1e-12 after 0.7 s (450 steps, 288 s) at e_ref + 1.5755e-7, the FEM
-#: statics' minimiser on the flow's mesh (spacing weight 10: 1.5752e-7), fitted tau_E 0.024874 s
+#: -W; fitted tau_E 0.02556 s). With 1e-12 and SLAVED_POLE_STIFFNESS the 64-element run ends
+#: at energy_tol 1e-12 (1309 steps, 1079 s) at e_ref + 3.749e-8, the FEM statics' minimiser on
+#: the flow's mesh (spacing weight 10: 3.75e-8), fitted tau_E 0.024582 s; at 48 elements (the
+#: stiffness scaled by K's largest eigenvalue instead of its largest diagonal entry) 450
+#: steps, 288 s, e_ref + 1.5755e-7 (the flow-mesh minimiser 1.5752e-7), tau_E 0.024874 s
 SLAVED_FLOOR = 1e-12
 #: the two pole slope directions (the tangent lengths at the poles) are near-null and
 #: indefinite directions of the slip's Hessian on a quenched start: at floor 1e-12 the initial
