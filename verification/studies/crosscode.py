@@ -209,11 +209,14 @@ def fem_settings(name: str) -> dict:
     spans crawls on both (stokes: t = 0.0157 s after 320 s, steps 3e-5 s, 117 of 190 rejected;
     regraded, it reaches t = 0.497 s at a 1500 s cap, steps 2e-6 s near equilibrium;
     its e(0.01 s) 1.98712543 against the FEM's 1.98712306 at 48, 1.98712417 at 24 and the
-    spline's 24 1.98736870). Otherwise the scene's own (material mesh)."""
+    spline's 24 1.98736870). An L2 scene the spline runs slaved (:data:`SLAVED_SPLINE_SCENES`:
+    stomatocyte-l2) runs the slaved L2 flow ("+slaved+convex"). Otherwise the scene's own
+    (material mesh)."""
     from vesicle_common.scenes import load
 
     d = load(name).physics.dissipation
-    if name == "stomatocyte-l2":  # the slaved L2 flow (SLAVED_SPLINE_SCENES)
+    if tuple(d) == ("l2",) and name in SLAVED_SPLINE_SCENES:
+        # the slaved L2 flow (no tension space), as the spline runs it
         return {"fem_mesh": "material", "fem_pressure": "+slaved+convex"}
     if "membrane" in d or "stokes" in d:
         if name.startswith("stomatocyte"):
