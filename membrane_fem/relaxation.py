@@ -441,8 +441,22 @@ SLAVED_FLOOR = 1e-12
 #: 8.7e-11: [ker L^T, Sc] is two short). Instead the slip's metric gets this stiffness, a
 #: fraction of the largest diagonal entry of K, along the pole slope DOFs: a metric term only,
 #: it does not move the slip's fixed point. Measured at 48 elements: the initial slaving
-#: converges in 3 steps and moves the shape by 4.7e-6 R0 (the same at 1e-4)
+#: converges in 3 steps and moves the shape by 4.7e-6 R0 (the same at 1e-4). In the initial
+#: slaving only (:meth:`SlavedSlip.slave`); the flow's slip has :data:`SLAVED_FLOW_POLE_STIFFNESS`
 SLAVED_POLE_STIFFNESS = 1e-6
+#: the pole stiffness of the flow's slip. A metric stiffness b along a direction where K is k
+#: slows the slip there from 1 / SLAVED_TIME to k / (k + b) / SLAVED_TIME; with the slaving's
+#: 1e-6 the two pole slope directions relaxed at rates of the shape's: measured on
+#: stomatocyte-l2 at 48 elements, the slaved flow's Jacobian at its end state had two
+#: tangential modes (normal share 0.002 and 0.000) at 9.87 and 16.1 / tau beside the slowest
+#: shape mode's 10.47 (at 0: 647 and 457 / tau), and its fitted tau_E was 1.5e-2 above the
+#: spline's at 48 and 64 elements (4.811e-4 / 4.809e-4 s against 4.7396e-4 at 128 spans; the
+#: slip did 9.9e-5 / -1.6e-4 of the dissipation). With 0: 4.8025e-4 / 4.7511e-4 s, 1.1e-3
+#: from the spline's own 64 spans (4.7460e-4), the slip's share 1.4e-4 / 2.3e-5;
+#: stomatocyte-membrane at 48 elements (P2+slaved+convex, energy_tol 1e-8) finishes in
+#: 220 s, tau_E 0.024832 s. After the slaving the pole directions stay where its Newton steps
+#: left them, so the flow's flipped-|eigenvalue| metric has no runaway there
+SLAVED_FLOW_POLE_STIFFNESS = 0.0
 #: Newton iterations of the initial slaving (the initial state's parametrisation is carried to
 #: the slaved one before the flow starts; its shape changes only by the slip's weak normal part)
 SLAVED_INITIAL_ITERATIONS = 30
@@ -511,19 +525,23 @@ class SlavedSlip:
     with the translation constraint, a rigid z shift) combined so that dS/dx . s = 0 (and
     dV/dx . s = 0, d(int z dS)/dx . s = 0) exactly; a minimises (time/2) a^T K a +
     dF/dx . Sc a, F = E + ``spacing`` P_s, K the Hessian of F on Sc with a stiffness along the
-    pole slope DOFs (:data:`SLAVED_POLE_STIFFNESS`), made positive definite (:data:`SLAVED_FLOOR`):
+    pole slope DOFs (:data:`SLAVED_POLE_STIFFNESS` in the initial slaving, :meth:`slave`;
+    :data:`SLAVED_FLOW_POLE_STIFFNESS` in the flow), made positive definite (:data:`SLAVED_FLOOR`):
     a Newton step per ``time`` (reduced). Then dE/dt = -2 W - 2 W_slip with W_slip =
     -(1/2) dE/dx . s (:meth:`FemModel.observe`; the driver integrates it, :meth:`FemModel.
     velocity_slip`)."""
 
     def __init__(self, op, volume: bool, time: float | None = None,
                  spacing: float | None = None, floor: float | None = None,
-                 pole_stiffness: float | None = None):
+                 pole_stiffness: float | None = None, flow_pole_stiffness: float | None = None):
         self.op, self.curve, self.volume = op, op.curve, volume
         self.time = SLAVED_TIME if time is None else time
         self.spacing = SLAVED_SPACING if spacing is None else spacing
         self.floor = SLAVED_FLOOR if floor is None else floor
+        # the initial slaving's (slave) and the flow's (__call__) pole stiffness
         self.pole_stiffness = SLAVED_POLE_STIFFNESS if pole_stiffness is None else pole_stiffness
+        self.flow_pole_stiffness = (SLAVED_FLOW_POLE_STIFFNESS if flow_pole_stiffness is None
+                                    else flow_pole_stiffness)
         free = {int(d): i for i, d in enumerate(self.curve.free)}
         self._pole_rows = [free[int(self.curve.r_slope[0])], free[int(self.curve.r_slope[-1])]]
         self.D2 = node_second_derivatives(self.curve)
@@ -578,14 +596,16 @@ class SlavedSlip:
 
         return convex_weight(weights, lambda w: self._stiffness(x, spacing=w)[3])
 
-    def __call__(self, x, q=None, G=None, time=None):
-        """(s (ndof,), W_slip) at x; ``time`` overrides the relaxation time (1: a Newton step)."""
+    def __call__(self, x, q=None, G=None, time=None, pole_stiffness=None):
+        """(s (ndof,), W_slip) at x; ``time`` overrides the relaxation time (1: a Newton step),
+        ``pole_stiffness`` the flow's (``flow_pole_stiffness``; :meth:`slave` passes its own)."""
         fr, curve = self.curve.free, self.curve
         Sc, gE, gS, K = self._stiffness(x, q, G)
         K = 0.5 * (K + K.T)
-        if self.pole_stiffness:
+        pole = self.flow_pole_stiffness if pole_stiffness is None else pole_stiffness
+        if pole:
             B = Sc[self._pole_rows]  # the pole slope DOFs' rows of the directions
-            K = K + (self.pole_stiffness * float(np.abs(np.diag(K)).max())
+            K = K + (pole * float(np.abs(np.diag(K)).max())
                      / max(float(np.max(np.sum(B * B, axis=1))), 1e-300)) * (B.T @ B)
         lam, Q = np.linalg.eigh(K)
         lam = np.maximum(np.abs(lam), self.floor * np.abs(lam).max())
@@ -605,7 +625,7 @@ class SlavedSlip:
         E = fn.energy(self.curve, x, c0)
         change = np.inf
         for k in range(maxiter):
-            s, _ = self(x, time=1.0)
+            s, _ = self(x, time=1.0, pole_stiffness=self.pole_stiffness)
             big = 0.05 * max(1.0, float(np.abs(x).max()))
             step = float(np.abs(s).max())
             x = x + (s if step <= big else s * (big / step))

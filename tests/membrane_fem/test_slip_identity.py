@@ -2,6 +2,7 @@
 W_slip (FemModel.velocity_slip) as a second quadrature, so E + Q + Q_slip = E(0) holds to the
 integrator's accuracy where E + Q alone misses the slip's share; and a resumed run continues
 the slip's series bit for bit."""
+import dataclasses
 import json
 
 import numpy as np
@@ -127,6 +128,48 @@ def test_the_pole_stiffness_keeps_the_quenched_initial_slaving_in_place(monkeypa
         m = FemModel(sc, 24, "P2+slaved+convex")
         W0 = m.op.velocity(x0)[2] if W0 is None else W0
         assert lo < m.observe(m.y0)["W"] / W0 < hi, stiff
+
+
+def _tangential_rates(m, y):
+    """Real parts of the eigenvalues of the flow's forward-difference Jacobian at y whose
+    eigenvectors are tangential (normal share int (n . v)^2 dS / int |v|^2 dS below 0.05)."""
+    from membrane_fem.dissipation import l2_coefficients
+    from vesicle_common.integrators import fd_jacobian
+
+    def f(t, z):
+        return m.velocity(z)[0]
+
+    J = fd_jacobian(f, 0.0, y, f(0.0, y))
+    x, fr = m.x(y), m.curve.free
+    q = m.curve.jet(x)
+    full = m.op.tab.matrix(l2_coefficients(q, 1.0, 1.0))[np.ix_(fr, fr)]
+    normal = m.op.tab.matrix(l2_coefficients(q, 1.0, 0.0))[np.ix_(fr, fr)]
+    lam, vec = np.linalg.eig(J)
+    v = vec.real
+    share = np.einsum("ik,ij,jk->k", v, normal, v) / np.einsum("ik,ij,jk->k", v, full, v)
+    return -lam.real[share < 0.05]
+
+
+def test_the_flows_slip_relaxes_the_pole_directions_at_its_own_rate():
+    """stomatocyte-l2 (the slaved L2 flow), 24 elements, at the slaved initial state: every
+    tangential mode of the flow relaxes at 0.3 / SLAVED_TIME or faster (measured: slowest 625
+    / tau, the slip's rate 1 / SLAVED_TIME = 1000). With the initial slaving's pole stiffness
+    kept in the flow the two pole slope directions relax at 199 and 252 / tau (at the end state
+    at 48 elements 9.9 and 16 / tau, beside the shape mode's 10.5: they made the fitted tau_E
+    1.5e-2 long; membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS)."""
+    from membrane_fem import relaxation as FR
+    from vesicle_common.scenes import load
+
+    assert FR.SLAVED_FLOW_POLE_STIFFNESS == 0.0 < FR.SLAVED_POLE_STIFFNESS
+    sc = load("stomatocyte-l2")
+    sc = dataclasses.replace(sc, discretization=dataclasses.replace(sc.discretization,
+                                                                      mesh="material"))
+    m = FemModel(sc, 24, "+slaved+convex")
+    assert m.slip.flow_pole_stiffness == 0.0
+    fast = 0.3 / FR.SLAVED_TIME
+    assert _tangential_rates(m, m.y0).min() > fast
+    m.slip.flow_pole_stiffness = FR.SLAVED_POLE_STIFFNESS
+    assert _tangential_rates(m, m.y0).min() < fast
 
 
 def test_a_non_finite_velocity_is_raised_for_the_newton_iteration():
