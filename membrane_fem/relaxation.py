@@ -445,18 +445,20 @@ SLAVED_FLOOR = 1e-12
 #: slaving only (:meth:`SlavedSlip.slave`); the flow's slip has :data:`SLAVED_FLOW_POLE_STIFFNESS`
 SLAVED_POLE_STIFFNESS = 1e-6
 #: the pole stiffness of the flow's slip. A metric stiffness b along a direction where K is k
-#: slows the slip there from 1 / SLAVED_TIME to k / (k + b) / SLAVED_TIME; with the slaving's
-#: 1e-6 the two pole slope directions relaxed at rates of the shape's: measured on
-#: stomatocyte-l2 at 48 elements, the slaved flow's Jacobian at its end state had two
-#: tangential modes (normal share 0.002 and 0.000) at 9.87 and 16.1 / tau beside the slowest
-#: shape mode's 10.47 (at 0: 647 and 457 / tau), and its fitted tau_E was 1.5e-2 above the
-#: spline's at 48 and 64 elements (4.811e-4 / 4.809e-4 s against 4.7396e-4 at 128 spans; the
-#: slip did 9.9e-5 / -1.6e-4 of the dissipation). With 0: 4.8025e-4 / 4.7511e-4 s, 1.1e-3
-#: from the spline's own 64 spans (4.7460e-4), the slip's share 1.4e-4 / 2.3e-5;
-#: stomatocyte-membrane at 48 elements (P2+slaved+convex, energy_tol 1e-8) finishes in
-#: 220 s, tau_E 0.024832 s. After the slaving the pole directions stay where its Newton steps
-#: left them, so the flow's flipped-|eigenvalue| metric has no runaway there
-SLAVED_FLOW_POLE_STIFFNESS = 0.0
+#: slows the slip there from 1 / SLAVED_TIME to about k / (k + b) / SLAVED_TIME. With the
+#: slaving's 1e-6 the two pole slope directions relaxed at rates of the shape's: on
+#: stomatocyte-l2 at 48 elements the slaved flow's Jacobian at its end state had two
+#: tangential modes (normal share 0.002 and 0.000) at 9.9 and 16 / tau beside the slowest
+#: shape mode's 10.47, and the fitted tau_E was 1.5e-2 above the spline's at 48 and 64
+#: elements (4.811e-4 / 4.809e-4 s against 4.7396e-4 at 128 spans; the slip did 9.9e-5 /
+#: -1.6e-4 of the dissipation). The two modes at 1e-7 / 1e-8 / 0: 92 and 127 / 457 and over
+#: 567 / over 557 / tau. Measured at 64 elements (energy_tol 1e-12): 1e-8 and 0 both fit tau_E
+#: 4.75113e-4 s (1.1e-3 from the spline's own 64 spans, 4.7460e-4; the slip's share 2.3e-5),
+#: in 903 / 1862 steps (694 / 1121 s): without any stiffness a near-null direction of K
+#: (eigenvalue 9e-7 of 5e5, 4 % on the pole rows) stiffens the flow; stomatocyte-membrane at
+#: 64 elements (P2/2) crawled with 0 (steps 4e-5 at t = 0.57 tau after 1593 steps) and runs
+#: with 1e-8
+SLAVED_FLOW_POLE_STIFFNESS = 1e-8
 #: Newton iterations of the initial slaving (the initial state's parametrisation is carried to
 #: the slaved one before the flow starts; its shape changes only by the slip's weak normal part)
 SLAVED_INITIAL_ITERATIONS = 30
