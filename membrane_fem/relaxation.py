@@ -444,21 +444,33 @@ SLAVED_FLOOR = 1e-12
 #: converges in 3 steps and moves the shape by 4.7e-6 R0 (the same at 1e-4). In the initial
 #: slaving only (:meth:`SlavedSlip.slave`); the flow's slip has :data:`SLAVED_FLOW_POLE_STIFFNESS`
 SLAVED_POLE_STIFFNESS = 1e-6
-#: the pole stiffness of the flow's slip. A metric stiffness b along a direction where K is k
-#: slows the slip there from 1 / SLAVED_TIME to about k / (k + b) / SLAVED_TIME. With the
-#: slaving's 1e-6 the two pole slope directions relaxed at rates of the shape's: on
-#: stomatocyte-l2 at 48 elements the slaved flow's Jacobian at its end state had two
-#: tangential modes (normal share 0.002 and 0.000) at 9.9 and 16 / tau beside the slowest
-#: shape mode's 10.47, and the fitted tau_E was 1.5e-2 above the spline's at 48 and 64
-#: elements (4.811e-4 / 4.809e-4 s against 4.7396e-4 at 128 spans; the slip did 9.9e-5 /
-#: -1.6e-4 of the dissipation). The two modes at 1e-7 / 1e-8 / 0: 92 and 127 / 457 and over
-#: 567 / over 557 / tau. Measured at 64 elements (energy_tol 1e-12): 1e-8 and 0 both fit tau_E
-#: 4.75113e-4 s (1.1e-3 from the spline's own 64 spans, 4.7460e-4; the slip's share 2.3e-5),
-#: in 903 / 1862 steps (694 / 1121 s): without any stiffness a near-null direction of K
-#: (eigenvalue 9e-7 of 5e5, 4 % on the pole rows) stiffens the flow; stomatocyte-membrane at
-#: 64 elements (P2/2) crawled with 0 (steps 4e-5 at t = 0.57 tau after 1593 steps) and runs
-#: with 1e-8
+#: the pole stiffness of the flow's slip with the option "+fastpoles" (pressure
+#: "+slaved+convex+fastpoles"; without it the flow keeps SLAVED_POLE_STIFFNESS). A metric
+#: stiffness b along a direction where K is k slows the slip there from 1 / SLAVED_TIME to
+#: about k / (k + b) / SLAVED_TIME. With the slaving's 1e-6 the two pole slope directions relax
+#: at rates of the L2 flow's shape modes: on stomatocyte-l2 at 48 elements the slaved flow's
+#: Jacobian at its end state had two tangential modes (normal share 0.002 and 0.000) at 9.9
+#: and 16 / tau beside the slowest shape mode's 10.47, and the fitted tau_E was 1.5e-2 above
+#: the spline's at 48 and 64 elements (4.811e-4 / 4.809e-4 s against 4.7396e-4 at 128 spans;
+#: the slip did 9.9e-5 / -1.6e-4 of the dissipation). The two modes at 1e-7 / 1e-8 / 0: 92
+#: and 127 / 457 and over 567 / over 557 / tau. Measured at 64 elements (energy_tol 1e-12):
+#: 1e-8 and 0 both fit tau_E 4.75113e-4 s (1.1e-3 from the spline's own 64 spans, 4.7460e-4;
+#: the slip's share 2.3e-5), in 903 / 1862 steps (694 / 1121 s): without any stiffness a
+#: near-null direction of K (eigenvalue 9e-7 of 5e5, 4 % on the pole rows) stiffens the flow.
+#: Why it is an option, not the default (measured 2026-12-24):
+#: - stomatocyte-l2-free at 24 elements (the slaved L2 flow) passes its retraction at 0.9 ms
+#:   with 1e-6 and collapses there with 1e-7 and 1e-8 (step-size collapse at 0.889 ms,
+#:   smallest radius 0.077 R0, smallest radius of curvature 0.20 R0: not a pinch);
+#: - stomatocyte-membrane at 64 elements (P2/2, energy_tol 1e-12) is slow with it: tau_E
+#:   0.0245816 s with 1e-8 against 0.024582 s with 1e-6 (its shape rate 1.02 / tau lies well
+#:   below the pole modes' either way), but 3443 steps and 1784 s against 1309 and 1079 s; with
+#:   0 it crawled (steps 4e-5 tau at t = 0.57 tau after 1593 steps).
+#: A term of the slip's functional that sees the node slopes (the spacing functional does not)
+#: would make these directions stiff by itself; not built
 SLAVED_FLOW_POLE_STIFFNESS = 1e-8
+#: the option after SLAVED_SUFFIX (and "+convex") that gives the flow's slip
+#: SLAVED_FLOW_POLE_STIFFNESS instead of the slaving's SLAVED_POLE_STIFFNESS
+SLAVED_FAST_POLES = "+fastpoles"
 #: Newton iterations of the initial slaving (the initial state's parametrisation is carried to
 #: the slaved one before the flow starts; its shape changes only by the slip's weak normal part)
 SLAVED_INITIAL_ITERATIONS = 30
@@ -527,8 +539,9 @@ class SlavedSlip:
     with the translation constraint, a rigid z shift) combined so that dS/dx . s = 0 (and
     dV/dx . s = 0, d(int z dS)/dx . s = 0) exactly; a minimises (time/2) a^T K a +
     dF/dx . Sc a, F = E + ``spacing`` P_s, K the Hessian of F on Sc with a stiffness along the
-    pole slope DOFs (:data:`SLAVED_POLE_STIFFNESS` in the initial slaving, :meth:`slave`;
-    :data:`SLAVED_FLOW_POLE_STIFFNESS` in the flow), made positive definite (:data:`SLAVED_FLOOR`):
+    pole slope DOFs (:data:`SLAVED_POLE_STIFFNESS`; ``flow_pole_stiffness`` in the flow, default
+    the same, :data:`SLAVED_FLOW_POLE_STIFFNESS` with "+fastpoles"), made positive definite
+    (:data:`SLAVED_FLOOR`):
     a Newton step per ``time`` (reduced). Then dE/dt = -2 W - 2 W_slip with W_slip =
     -(1/2) dE/dx . s (:meth:`FemModel.observe`; the driver integrates it, :meth:`FemModel.
     velocity_slip`)."""
@@ -542,7 +555,7 @@ class SlavedSlip:
         self.floor = SLAVED_FLOOR if floor is None else floor
         # the initial slaving's (slave) and the flow's (__call__) pole stiffness
         self.pole_stiffness = SLAVED_POLE_STIFFNESS if pole_stiffness is None else pole_stiffness
-        self.flow_pole_stiffness = (SLAVED_FLOW_POLE_STIFFNESS if flow_pole_stiffness is None
+        self.flow_pole_stiffness = (self.pole_stiffness if flow_pole_stiffness is None
                                     else flow_pole_stiffness)
         free = {int(d): i for i, d in enumerate(self.curve.free)}
         self._pole_rows = [free[int(self.curve.r_slope[0])], free[int(self.curve.r_slope[-1])]]
@@ -698,13 +711,15 @@ class FemModel:
         self.c0 = sc.physics.c0
         self.volume = sc.physics.constrain_volume
         self.slaved = pressure is not None and SLAVED_SUFFIX in pressure
-        convex = False
+        convex = fast_poles = False
         if self.slaved:
             pressure, _, option = pressure.partition(SLAVED_SUFFIX)
             pressure = pressure or None
+            fast_poles = option.endswith(SLAVED_FAST_POLES)
+            option = option[:len(option) - len(SLAVED_FAST_POLES)] if fast_poles else option
             if option not in ("", SLAVED_CONVEX):
                 raise ValueError(f"unknown slaved-slip option {option!r} (only "
-                                 f"{SLAVED_CONVEX!r})")
+                                 f"{SLAVED_CONVEX!r}, then {SLAVED_FAST_POLES!r})")
             convex = option == SLAVED_CONVEX
             if sc.discretization.mesh != "material" or force != "full":
                 raise ValueError(f"pressure {pressure or ''}{SLAVED_SUFFIX!r}: the slaved slip is "
@@ -747,7 +762,9 @@ class FemModel:
             self.projection = Projection(self.curve, self.V_init if self.volume else None)
         self.slip = None
         if self.slaved:
-            self.slip = SlavedSlip(self.op, self.volume)
+            self.slip = SlavedSlip(self.op, self.volume, flow_pole_stiffness=(
+                SLAVED_FLOW_POLE_STIFFNESS if fast_poles else None))
+            self.resolution["slaved_flow_pole_stiffness"] = self.slip.flow_pole_stiffness
             if x0 is not None:
                 if convex:
                     self.slip.spacing, tried = self.slip.convex_spacing(x0)

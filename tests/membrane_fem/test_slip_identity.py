@@ -152,12 +152,12 @@ def _tangential_rates(m, y):
 
 def test_the_flows_slip_relaxes_the_pole_directions_at_its_own_rate():
     """stomatocyte-l2 (the slaved L2 flow), 24 elements, at the slaved initial state: every
-    tangential mode of the flow relaxes at 0.3 / SLAVED_TIME or faster (measured: slowest 615
-    / tau with SLAVED_FLOW_POLE_STIFFNESS 1e-8, 625 without; the slip's rate 1 / SLAVED_TIME =
-    1000). With the initial slaving's pole stiffness kept in the flow the two pole slope
-    directions relax at 199 and 252 / tau (at the end state at 48 elements 9.9 and 16 / tau,
-    beside the shape mode's 10.5: they made the fitted tau_E 1.5e-2 long;
-    membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS)."""
+    tangential mode of the flow relaxes at 0.3 / SLAVED_TIME or faster with "+fastpoles"
+    (measured: slowest 615 / tau with SLAVED_FLOW_POLE_STIFFNESS 1e-8, 625 without any; the
+    slip's rate 1 / SLAVED_TIME = 1000). Without the option the flow keeps the initial
+    slaving's pole stiffness and the two pole slope directions relax at 199 and 252 / tau (at
+    the end state at 48 elements 9.9 and 16 / tau, beside the shape mode's 10.5: they made the
+    fitted tau_E 1.5e-2 long; membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS)."""
     from membrane_fem import relaxation as FR
     from vesicle_common.scenes import load
 
@@ -165,11 +165,13 @@ def test_the_flows_slip_relaxes_the_pole_directions_at_its_own_rate():
     sc = load("stomatocyte-l2")
     sc = dataclasses.replace(sc, discretization=dataclasses.replace(sc.discretization,
                                                                       mesh="material"))
-    m = FemModel(sc, 24, "+slaved+convex")
-    assert m.slip.flow_pole_stiffness == FR.SLAVED_FLOW_POLE_STIFFNESS
     fast = 0.3 / FR.SLAVED_TIME
+    m = FemModel(sc, 24, "+slaved+convex+fastpoles")
+    assert m.slip.flow_pole_stiffness == FR.SLAVED_FLOW_POLE_STIFFNESS
+    assert m.resolution["slaved_flow_pole_stiffness"] == FR.SLAVED_FLOW_POLE_STIFFNESS
     assert _tangential_rates(m, m.y0).min() > fast
-    m.slip.flow_pole_stiffness = FR.SLAVED_POLE_STIFFNESS
+    m = FemModel(sc, 24, "+slaved+convex")
+    assert m.slip.flow_pole_stiffness == m.slip.pole_stiffness == FR.SLAVED_POLE_STIFFNESS
     assert _tangential_rates(m, m.y0).min() < fast
 
 

@@ -117,7 +117,7 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: aligned; unslaved 1.2e-4), e 1.2e-7 apart (the FEM's flow mesh). Checked 2026-12-24: the
 #: mechanism was the slaving's pole stiffness kept in the flow's slip, which slowed the two pole
 #: slope directions to 9.9 and 16 / tau (the shape mode's 10.47); with the flow's own 1e-8
-#: (membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS) the FEM fits 4.75113e-4 s at 64
+#: (membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS, FEM_FAST_POLES_SCENES) the FEM fits 4.75113e-4 s at 64
 #: elements (903 steps, 694 s; 48 elements without it 4.8025e-4), 1.1e-3 from the spline's 64
 #: spans and 2.4e-3 from its 128, its excess over e_inf within 1.5e-4 / 6.8e-4 of the spline
 #: 128's at 2 / 3 ms (the spline's 64: 1.1e-4 / 4.4e-4)
@@ -134,6 +134,12 @@ SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
 #: at 0.863 ms, spacing weight 1e-2 or 1), nor does the FEM's at 48 elements (0.893 ms, smallest
 #: radius of curvature 0.019 R0 under an arc-length-equidistributing slip)
 FEM_SLAVED_L2_SCENES = ("stomatocyte-l2-free",)
+#: scenes whose FEM slip keeps only the small pole stiffness in the flow ("+fastpoles",
+#: membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS): with the slaving's the pole slope
+#: directions relax at the L2 stomatocyte's shape rate and its fitted tau_E came out 1.5e-2
+#: long. Not stomatocyte-l2-free: it collapses in the retraction with the small one (24
+#: elements); not the membrane stomatocytes: the same tau_E, 1.65x the wall (64 elements)
+FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: full: these pairs too (besides every shipped scene at its own resolution), each solver's
 #: run with the wall limit set to FULL_MAX_WALL s. The stomatocytes since the spline's regraded
 #: start (spline_ref.relaxation.curvature_graded; measured 2026-12-22 at load ~3, spline / FEM
@@ -228,14 +234,17 @@ def fem_settings(name: str) -> dict:
     its e(0.01 s) 1.98712543 against the FEM's 1.98712306 at 48, 1.98712417 at 24 and the
     spline's 24 1.98736870). An L2 scene the spline runs slaved (:data:`SLAVED_SPLINE_SCENES`:
     stomatocyte-l2), or one in :data:`FEM_SLAVED_L2_SCENES` (stomatocyte-l2-free), runs the
-    slaved L2 flow ("+slaved+convex"). Otherwise the scene's own (material mesh)."""
+    slaved L2 flow ("+slaved+convex"), those in :data:`FEM_FAST_POLES_SCENES` with the flow's
+    small pole stiffness ("+slaved+convex+fastpoles"). Otherwise the scene's own (material
+    mesh)."""
     from vesicle_common.scenes import load
 
     d = load(name).physics.dissipation
     if tuple(d) == ("l2",) and (name in SLAVED_SPLINE_SCENES or name in FEM_SLAVED_L2_SCENES):
         # the slaved L2 flow (no tension space), as the spline runs it (or, FEM_SLAVED_L2_
         # SCENES, where the FEM's material mesh collapses and the spline's does not)
-        return {"fem_mesh": "material", "fem_pressure": "+slaved+convex"}
+        fast = "+fastpoles" if name in FEM_FAST_POLES_SCENES else ""
+        return {"fem_mesh": "material", "fem_pressure": "+slaved+convex" + fast}
     if "membrane" in d or "stokes" in d:
         if name.startswith("stomatocyte"):
             return {"fem_mesh": "material", "fem_pressure": "P2+slaved+convex"}
