@@ -441,8 +441,8 @@ SLAVED_FLOOR = 1e-12
 #: 8.7e-11: [ker L^T, Sc] is two short). Instead the slip's metric gets this stiffness, a
 #: fraction of the largest diagonal entry of K, along the pole slope DOFs: a metric term only,
 #: it does not move the slip's fixed point. Measured at 48 elements: the initial slaving
-#: converges in 3 steps and moves the shape by 4.7e-6 R0 (the same at 1e-4). In the initial
-#: slaving only (:meth:`SlavedSlip.slave`); the flow's slip has :data:`SLAVED_FLOW_POLE_STIFFNESS`
+#: converges in 3 steps and moves the shape by 4.7e-6 R0 (the same at 1e-4). The flow's slip
+#: keeps it too, unless the option "+fastpoles" gives it :data:`SLAVED_FLOW_POLE_STIFFNESS`
 SLAVED_POLE_STIFFNESS = 1e-6
 #: the pole stiffness of the flow's slip with the option "+fastpoles" (pressure
 #: "+slaved+convex+fastpoles"; without it the flow keeps SLAVED_POLE_STIFFNESS). A metric
@@ -455,7 +455,7 @@ SLAVED_POLE_STIFFNESS = 1e-6
 #: the slip did 9.9e-5 / -1.6e-4 of the dissipation). The two modes at 1e-7 / 1e-8 / 0: 92
 #: and 127 / 457 and over 567 / over 557 / tau. Measured at 64 elements (energy_tol 1e-12):
 #: 1e-8 and 0 both fit tau_E 4.75113e-4 s (1.1e-3 from the spline's own 64 spans, 4.7460e-4;
-#: the slip's share 2.3e-5), in 903 / 1862 steps (694 / 1121 s): without any stiffness a
+#: the slip's share 2.4e-5 / 2.3e-5), in 903 / 1862 steps (694 / 1121 s): without any stiffness a
 #: near-null direction of K (eigenvalue 9e-7 of 5e5, 4 % on the pole rows) stiffens the flow.
 #: Why it is an option, not the default (measured 2026-12-24):
 #: - stomatocyte-l2-free at 24 elements (the slaved L2 flow) passes its retraction at 0.9 ms
@@ -716,7 +716,7 @@ class FemModel:
             pressure, _, option = pressure.partition(SLAVED_SUFFIX)
             pressure = pressure or None
             fast_poles = option.endswith(SLAVED_FAST_POLES)
-            option = option[:len(option) - len(SLAVED_FAST_POLES)] if fast_poles else option
+            option = option.removesuffix(SLAVED_FAST_POLES)
             if option not in ("", SLAVED_CONVEX):
                 raise ValueError(f"unknown slaved-slip option {option!r} (only "
                                  f"{SLAVED_CONVEX!r}, then {SLAVED_FAST_POLES!r})")

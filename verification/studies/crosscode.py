@@ -113,14 +113,14 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: above the spline's. Its excess over e_inf is 1.1 % / 4 % above the spline's at 2 / 3 ms
 #: (both solvers' 48 and 64 alike), and its slip does about 1e-4 of the dissipation (48: 9.9e-5,
 #: 64: -1.6e-4; the spline's 128: 1.3e-8), of the order of the excess at the fit window's low
-#: end: the FEM slip's shape work is the suspect, not checked. Shapes 48/48 3.5e-5 R0 (1.2e-5
+#: end: the FEM slip's shape work was the suspect. Shapes 48/48 3.5e-5 R0 (1.2e-5
 #: aligned; unslaved 1.2e-4), e 1.2e-7 apart (the FEM's flow mesh). Checked 2026-12-24: the
 #: mechanism was the slaving's pole stiffness kept in the flow's slip, which slowed the two pole
 #: slope directions to 9.9 and 16 / tau (the shape mode's 10.47); with the flow's own 1e-8
-#: (membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS, FEM_FAST_POLES_SCENES) the FEM fits 4.75113e-4 s at 64
-#: elements (903 steps, 694 s; 48 elements without it 4.8025e-4), 1.1e-3 from the spline's 64
-#: spans and 2.4e-3 from its 128, its excess over e_inf within 1.5e-4 / 6.8e-4 of the spline
-#: 128's at 2 / 3 ms (the spline's 64: 1.1e-4 / 4.4e-4)
+#: (membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS, FEM_FAST_POLES_SCENES) the FEM fits
+#: 4.75113e-4 s at 64 elements (903 steps, 694 s; at 48 elements 4.8025e-4 with 1e-9 or 0),
+#: 1.1e-3 from the spline's 64 spans and 2.4e-3 from its 128, its excess over e_inf within
+#: 1.5e-4 / 6.8e-4 of the spline 128's at 2 / 3 ms (the spline's 64: 1.1e-4 / 4.4e-4)
 SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
                         "stomatocyte-membrane-stokes", "stomatocyte-l2")
 #: L2 scenes the FEM runs with its slaved L2 flow while the spline keeps the scene's own mesh.
