@@ -76,7 +76,9 @@ Outputs in ``out`` (default ``runs/<name>``):
   ``drift_volume`` (relative errors before each projection), plus the model's ``arrays()``;
 * ``summary.json`` (also returned): status ("finished", "stalled", "interrupted" or
   "failed: <reason>"), message, final_energy, relaxation_time (s), energy_identity_error,
-  area_error, volume_error, steps, rejected, nfev, njev, seconds (wall, summed over resumes),
+  area_error, volume_error, steps, rejected, nfev, njev (jacobian: "model" where the model's own
+  Jacobian fed the implicit methods, njev_differences of them taken by differences), seconds
+  (wall, summed over resumes),
   resumed (how many times), surface, checkpoint and more, see :func:`run`;
 * ``energy.png`` (e(t), W(t) log-log, log(e - e_inf) with the fitted line) and ``shapes.png``;
 * ``surface/surface_NNNN.vtu`` + ``surface/surface.pvd`` (times in s): the surface of revolution
@@ -138,7 +140,7 @@ from pathlib import Path
 import numpy as np
 
 from . import checkpoint, curves
-from .integrators import METHODS
+from .integrators import METHODS, STAGE_ERRORS
 from .scenes import Scene
 
 FIT_WINDOW = (1e-6, 1e-2)
@@ -282,7 +284,11 @@ def identity_errors(e, q, floor: float = None):
 # ------------------------------------------------------------------------------ options
 _OPTIONS: contextvars.ContextVar = contextvars.ContextVar("vesicle_driver_options",
                                                           default=None)
-OPTION_NAMES = ("resume", "checkpoint_steps", "checkpoint_seconds", "surfaces", "plots")
+OPTION_NAMES = ("resume", "checkpoint_steps", "checkpoint_seconds", "surfaces", "plots",
+                "jacobian")
+#: the ``jacobian`` option's values: the model's own where it has one (default), or forward
+#: differences of its velocity always
+JACOBIANS = ("model", "differences")
 
 
 @contextlib.contextmanager
@@ -290,10 +296,15 @@ def options(**kw):
     """Run options for every :func:`run` called inside the ``with`` block (the CLI's
     ``--resume`` and checkpoint flags reach the solvers' ``run(scene, out, quiet)`` this way):
     ``resume`` (bool), ``checkpoint_steps`` (int), ``checkpoint_seconds`` (float), ``surfaces``
-    (bool: write the VTU series, default True), ``plots`` (bool: the PNGs, default True)."""
+    (bool: write the VTU series, default True), ``plots`` (bool: the PNGs, default True),
+    ``jacobian`` (:data:`JACOBIANS`: the implicit integrators' Jacobian from the model's
+    ``jacobian(y)`` where it has one, the default, or by forward differences)."""
     bad = set(kw) - set(OPTION_NAMES)
     if bad:
         raise TypeError(f"unknown driver options {sorted(bad)}")
+    if kw.get("jacobian", "model") not in JACOBIANS:
+        raise ValueError(f"jacobian must be one of {', '.join(JACOBIANS)}, got "
+                         f"{kw['jacobian']!r}")
     token = _OPTIONS.set({**(_OPTIONS.get() or {}), **kw})
     try:
         yield
@@ -412,6 +423,15 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                 (ydot, W), Ws = model.velocity(y), model.observe(y)["W_slip"]
             return np.concatenate([ydot, [2.0 * W, 2.0 * Ws]])
 
+    jac = None
+    if opts.get("jacobian", "model") == "model" and getattr(model, "has_jacobian", False):
+        def jac(t, Y):
+            try:
+                return model.jacobian(Y[:n])
+            except STAGE_ERRORS:  # the integrator takes differences at this state instead
+                return None
+    summary["jacobian"] = "model" if jac is not None else "differences"
+
     proj = _Projection(model, n)
     every = sc.output.every / tau
     until = None if itg.until == "equilibrium" else itg.until / tau
@@ -433,7 +453,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
         if slip != all(k in ck["trajectory"] for k in _SLIP_SERIES):
             raise ValueError(f"cannot resume: {ck_path} was written "
                              f"{'without' if slip else 'with'} the slip's quadrature")
-        solver = cls.from_state(rhs, ck["integrator"], project=proj)
+        solver = cls.from_state(rhs, ck["integrator"], project=proj, jac=jac)
         tr = {k: list(ck["trajectory"][k]) for k in series}
         proj.drift = [tuple(row) for row in ck["drift"]]
         status, message = ck["status"], ck["message"]
@@ -448,7 +468,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
         # Q (and Q_slip) are pure quadratures: f does not depend on them, so Radau keeps them out
         # of its Newton iteration and error test (vesicle_common.integrators.Radau, quadrature)
         solver = cls(rhs, 0.0, Y0, first_out, h=h, rtol=itg.rtol, atol=itg.atol, project=proj,
-                     quadrature=Y0.size - n)
+                     quadrature=Y0.size - n, jac=jac)
         o = o0
         tr = {"T": [0.0], "E": [o["e"]], "W": [o["W"]], "AE": [o["area_error"]],
               "VE": [o["volume_error"]], "Q": [0.0], "Y": [model.y0.copy()],
@@ -699,7 +719,8 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
                            "residual_kind": "RMS of log(e - e_inf) about the line"},
         "t_end_s": float(T[-1] * tau), "t_end_reduced": float(T[-1]),
         "steps": solver.nsteps, "rejected": solver.nrejected, "nfev": solver.nfev,
-        "njev": solver.njev, "newton_model_errors": solver.nstage_errors,
+        "njev": solver.njev, "njev_differences": solver.njev_differences,
+        "newton_model_errors": solver.nstage_errors,
         "outputs": int(T.size), "resumed": resumed,
         "energy_identity_error": per, "energy_identity_intervals": nint,
         "energy_identity_error_cumulative": cum,

@@ -14,6 +14,14 @@ k components of y are pure quadratures, q' = g(t, y_main), which f does not depe
 dissipated-energy integral Q' = 2 W of :mod:`vesicle_common.driver`). Radau then leaves them out
 of the Newton iteration and of the error test and integrates them with its own quadrature rule
 on the converged stages (see :class:`Radau`).
+``jac(t, y)`` (optional; used by the implicit methods ``bdf2`` and ``radau``): the model's own
+Jacobian of the main components' f with respect to the main components, (m, m) with
+m = y.size - quadrature, or None where it has none (the method then takes forward differences
+for that Jacobian). Without it every Jacobian is forward differences (m evaluations of f). A
+model Jacobian changes only the Newton matrix, not the equations solved: a converged step is
+the same to the Newton tolerance. The quadrature rows are zero with it (Radau uses them only
+with ``quadrature_error``, and then takes differences; BDF2's Newton then updates the
+quadratures one iteration behind the main components, which do not depend on them).
 
 Checkpoints: :meth:`Integrator.get_state` returns everything the next step depends on (t, y, h,
 t_bound, tolerances, counters, status, the kept f, and each method's history: BDF2's previous
@@ -21,7 +29,7 @@ step, f history and Jacobian, Radau's Jacobian, previous stages and the "fresh J
 a dict of floats, ints, bools, strings, None, arrays and tuples of arrays (copies).
 :meth:`Integrator.from_state` rebuilds an integrator from it without evaluating f, so a run
 continued from a state takes exactly the steps (bit for bit) the uninterrupted run takes.
-The state is the instance's attribute dict minus the callables ``fun`` and ``project``: a
+The state is the instance's attribute dict minus the callables ``fun``, ``project`` and ``jac``: a
 method that adds an attribute is checkpointed with no further code (tested per method).
 
 Methods (``h`` given: fixed steps h, for every method; no ``h``: adaptive, where available):
@@ -78,8 +86,9 @@ class Integrator:
     keeps_f = False
 
     def __init__(self, fun, t0, y0, t_bound, h=None, rtol=1e-6, atol=1e-9, max_step=np.inf,
-                 adaptive=None, first_step=None, project=None, quadrature=0):
+                 adaptive=None, first_step=None, project=None, quadrature=0, jac=None):
         self.fun = fun
+        self.jac = jac
         self.t = float(t0)
         self.y = np.array(y0, dtype=float)
         self.t_bound = float(t_bound)
@@ -112,7 +121,7 @@ class Integrator:
         return self.order
 
     #: attributes that are not state (callables supplied by the caller)
-    _NOT_STATE = ("fun", "project")
+    _NOT_STATE = ("fun", "project", "jac")
 
     def get_state(self) -> dict:
         """Everything the next steps depend on (module docstring), as copies."""
@@ -141,12 +150,12 @@ class Integrator:
             setattr(self, k, v)
 
     @classmethod
-    def from_state(cls, fun, state: dict, project=None):
+    def from_state(cls, fun, state: dict, project=None, jac=None):
         """An integrator continuing from ``state`` (:meth:`get_state`), f not evaluated."""
         if hasattr(cls, "_load"):  # class-level tables (DOP853)
             cls._load()
         obj = cls.__new__(cls)
-        obj.fun, obj.project = fun, project
+        obj.fun, obj.project, obj.jac = fun, project, jac
         obj.set_state(state)
         return obj
 
@@ -167,9 +176,28 @@ class Integrator:
     #: trailing pure-quadrature components (module docstring; a state without it: none)
     quadrature = 0
 
+    #: the caller's Jacobian (module docstring); None: forward differences
+    jac = None
+    #: Jacobians taken by forward differences although ``jac`` was given (it returned None)
+    njev_differences = 0
+
     def eval(self, t, y):
         self.nfev += 1
         return np.asarray(self.fun(t, y), dtype=float)
+
+    def model_jacobian(self, t, y, rows: int):
+        """(rows, m) Jacobian from ``jac`` (zero quadrature rows), or None: none given, or it
+        returned None at y (counted in ``njev_differences``)."""
+        if self.jac is None:
+            return None
+        Jm = self.jac(t, y)
+        if Jm is None:
+            self.njev_differences += 1
+            return None
+        m = y.size - self.quadrature
+        J = np.zeros((rows, m))
+        J[:m] = Jm
+        return J
 
     def step(self):
         """Advance by one accepted step (retrying rejected attempts); sets status and message."""
@@ -439,7 +467,11 @@ class BDF2(Integrator):
 
     def _jacobian(self, t, y):
         self.njev += 1
-        self.J = fd_jacobian(self.eval, t, y, self.eval(t, y))
+        J = self.model_jacobian(t, y, y.size)
+        if J is not None:  # pad the quadrature columns (f does not depend on them)
+            self.J = np.hstack([J, np.zeros((y.size, y.size - J.shape[1]))])
+        else:
+            self.J = fd_jacobian(self.eval, t, y, self.eval(t, y))
 
     def _newton(self, t_new, rhs, c, y_guess, scale):
         """Solve y - c f(t_new, y) = rhs by Newton with the stored Jacobian;
@@ -637,7 +669,10 @@ class Radau(Integrator):
     def _jacobian(self, t, y):
         self.njev += 1
         m = y.size - self.quadrature
-        if m == y.size:
+        J = None if self.quadrature_error else self.model_jacobian(t, y, y.size)
+        if J is not None:
+            self.J = J
+        elif m == y.size:
             self.J = fd_jacobian(self.eval, t, y, self.f)
         else:  # the main columns only (f does not depend on the quadratures), all rows
             tail = y[m:]
@@ -784,12 +819,13 @@ METHODS = {"euler": Euler, "rk4": RK4, "rk23": RK23, "rk45": RK45, "cash-karp": 
 
 def solve(fun, t_span, y0, method: str = "rk45", h=None, rtol=1e-6, atol=1e-9,
           max_step=np.inf, max_steps: int = 100_000, callback=None, adaptive=None,
-          first_step=None, project=None, quadrature: int = 0) -> Result:
+          first_step=None, project=None, quadrature: int = 0, jac=None) -> Result:
     """Integrate y' = fun(t, y) over t_span = (t0, t1); ``callback(t, y)`` after every step.
 
     ``h`` given: fixed steps h (every method); else the adaptive methods choose their steps
     (``first_step`` optional). ``project(t, y) -> y`` is applied after every accepted step;
-    ``quadrature``: trailing pure-quadrature components (module docstring)."""
+    ``quadrature``: trailing pure-quadrature components, ``jac`` the model's Jacobian (module
+    docstring)."""
     try:
         cls = METHODS[method]
     except KeyError:
@@ -797,7 +833,7 @@ def solve(fun, t_span, y0, method: str = "rk45", h=None, rtol=1e-6, atol=1e-9,
     t0, t1 = t_span
     solver = cls(fun, t0, y0, t1, h=h, rtol=rtol, atol=atol, max_step=max_step,
                  adaptive=adaptive, first_step=first_step, project=project,
-                 quadrature=quadrature)
+                 quadrature=quadrature, jac=jac)
     ts, ys = [solver.t], [solver.y.copy()]
     while solver.status == "running":
         if solver.nsteps >= max_steps:
