@@ -231,7 +231,13 @@ class FlowOperator:
 
     def velocity(self, x: np.ndarray):
         """(xdot (ndof,), multipliers (m,), W) of the constrained flow at x."""
-        q = self.curve.jet(x)
+        xdot, lam, W, _ = self._solve(x)
+        return xdot, lam, W
+
+    def _solve(self, x: np.ndarray, q=None):
+        """(xdot, multipliers, W, (solve, D, L)): ``solve(rhs)`` applies the KKT inverse (its
+        LU, equilibrated) to a (n + m, k) right-hand side, for :meth:`linearisation`."""
+        q = self.curve.jet(x) if q is None else q
         fr = self.free
         D = self.damping(x, q)[np.ix_(fr, fr)]
         L, _ = self.constraints(x, q)
@@ -249,12 +255,88 @@ class FlowOperator:
         K[:n, n:] = L
         K[n:, :n] = L.T
         K *= s[:, None] * s[None, :]
-        sol = s * sla.lu_solve(sla.lu_factor(K, check_finite=False),
-                               s * np.concatenate([f, np.zeros(m)]), check_finite=False)
+        lu = sla.lu_factor(K, check_finite=False)
+
+        def solve(rhs):
+            return (s * sla.lu_solve(lu, (s * rhs.T).T, check_finite=False).T).T
+
+        sol = solve(np.concatenate([f, np.zeros(m)]))
         xdot = np.zeros(self.curve.ndof)
         xdot[fr] = sol[:n]
         W = 0.5 * float(sol[:n] @ D @ sol[:n])
-        return xdot, sol[n:], W
+        return xdot, sol[n:], W, (solve, D, L)
+
+    def linearisation(self, x: np.ndarray):
+        """(xdot (ndof,), multipliers, W, J (nfree, nfree)): the flow's velocity and its exact
+        Jacobian d xdot / dx on the free DOFs, for the implicit integrators (in place of n
+        forward differences of the whole KKT solve). Differentiating D v + L lambda = f,
+        L^T v = 0 at x:
+
+            [D  L] [dv     ]     [ -(H_E + d(L lambda)/dx + d(D v)/dx) ]
+            [L^T 0] [dlambda] =  [ -d(L^T v)/dx                         ],
+
+        H_E the energy's Hessian; d(L lambda)/dx = sum_k lambda_k Hess C_k with C_k the
+        constraint functionals (area, volume, int psi_k dS for the tension dofs: their
+        Hessians from the densities' exact jets, :class:`~membrane_fem.functionals.Jet2`;
+        the translation column's by its density's gradient); d(D v)/dx of the local
+        dissipations from central differences of their slot coefficients in each of the six
+        jet slots, pointwise at the quadrature points (twelve evaluations of the coefficients,
+        vectorised over the points, instead of n KKT solves). The bulk fluid's d(D_st v)/dx is left out: with "stokes" J is that of the
+        flow with D_st frozen at x (the Newton iteration's matrix, not its residual; measured
+        in tests/membrane_fem/test_jacobian.py)."""
+        curve, tab, fr, f = self.curve, self.tab, self.free, self.flow
+        q = curve.jet(x)
+        xdot, lam, W, (solve, D, L) = self._solve(x, q)
+        n = fr.size
+        qv = curve.jet(xdot)
+        J2 = fn.Jet2.variables(q)
+        A = tab.matrix(fn.energy_density(J2, c0=f.c0).h)
+        area = fn.area_density(J2)
+        rows = []
+        k = 0
+        if self.pressure is not None:
+            ps = self.pressure
+            lq = np.einsum("keq,ke->eq", ps.psi, lam[:ps.n][ps.dofs])  # the tension field
+            A += tab.matrix(lq * area.h)
+            rows.append(tab.mixed(ps.psi, ps.dofs, ps.n, np.einsum("steq,seq->teq", area.h, qv)))
+            k = ps.n
+        else:
+            A += lam[0] * tab.matrix(area.h)
+            rows.append(tab.vector(np.einsum("steq,seq->teq", area.h, qv))[None])
+            k = 1
+        if f.volume:
+            vol = fn.volume_density(J2)
+            A += lam[k] * tab.matrix(vol.h)
+            rows.append(tab.vector(np.einsum("steq,seq->teq", vol.h, qv))[None])
+            k += 1
+        if f.translation:  # column int zdot dS: the z-value slot weighted by 2 pi r a
+            C = np.zeros((6, 6) + q.shape[1:])
+            C[3] = lam[k] * area.g
+            A += tab.matrix(C)
+            rows.append(tab.vector(qv[3] * area.g)[None])
+        if self._local:
+            A += tab.matrix(coefficient_derivative(
+                lambda z: dis.coefficients(z, f.dissipation, f.mu_hat, f.mu, f.mu_tilde), q, qv))
+        rows = np.vstack(rows)
+        dsol = solve(np.vstack([-A[np.ix_(fr, fr)], -rows[:, fr]]))
+        return xdot, lam, W, dsol[:n]
+
+
+def coefficient_derivative(coefficients, q: np.ndarray, qv: np.ndarray,
+                           step: float = 1e-6) -> np.ndarray:
+    """C' (6, 6, nelems, nqp), C'_su = sum_t (dC_st/dq_u) qv_t: the slot coefficients of
+    d(D(x) v)/dx for D = ``tab.matrix(coefficients(q))`` and v's jet ``qv``, by central
+    differences in each jet slot u (relative step ``step``, at least ``step`` absolute) at every
+    quadrature point. Measured against forward differences of D(x) v over the DOFs (test_
+    jacobian.py); the truncation error is ~ step^2 relative, below the DOF differences'."""
+    out = np.zeros((6, 6) + q.shape[1:])
+    for u in range(6):
+        d = step * np.maximum(1.0, np.abs(q[u]))
+        qp, qm = q.copy(), q.copy()
+        qp[u] += d
+        qm[u] -= d
+        out[:, u] = np.einsum("steq,teq->seq", (coefficients(qp) - coefficients(qm)) / (2 * d), qv)
+    return out
 
 
 def flow_velocity(curve: HermiteCurve, x: np.ndarray, flow: Flow | None = None, **kw):

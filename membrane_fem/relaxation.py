@@ -529,6 +529,30 @@ def reparametrisation_directions(curve, x, D2=None) -> np.ndarray:
     return out
 
 
+def reparametrisation_derivatives(curve, w, c, D2=None) -> tuple[np.ndarray, np.ndarray]:
+    """The two contractions of :func:`reparametrisation_directions`' S(x) that its
+    linearisation needs, S being linear in x: (d(S(x)^T w)/dx (2N, ndof), d(S(x) c)/dx
+    (ndof, ndof)) for a fixed w (ndof,) and c (2N,); independent of x."""
+    D2 = node_second_derivatives(curve) if D2 is None else D2
+    nf, nn = curve.nfield, curve.nodes.size
+    val, slo = curve.r_value, curve.r_slope
+    inner = np.arange(1, nn - 1)
+    ni = inner.size
+    Aw = np.zeros((ni + nn, curve.ndof))
+    Bc = np.zeros((curve.ndof, curve.ndof))
+    ci, cs = c[:ni], c[ni:]
+    j = np.arange(ni)
+    for off in (0, nf):
+        # direction j of inner node i: (x_i, x'_i) += (x'_i, x''_i); slope direction k: x'_k += x'_k
+        Aw[j, off + slo[inner]] += w[off + val[inner]]
+        Aw[:ni, off:off + nf] += w[off + slo[inner]][:, None] * D2[inner]
+        Aw[ni + np.arange(nn), off + slo] += w[off + slo]
+        Bc[off + val[inner], off + slo[inner]] += ci
+        Bc[off + slo[inner], off:off + nf] += ci[:, None] * D2[inner]
+        Bc[off + slo, off + slo] += cs
+    return Aw, Bc
+
+
 class SlavedSlip:
     """The parametrisation's slip of pressure = "P2+slaved": the DOF velocity is U = V + s, V
     the physical (P2) velocity, s a fast relaxation of the parametrisation toward where the
@@ -565,14 +589,27 @@ class SlavedSlip:
 
     def directions(self, x, q=None, G=None):
         """(Sc (nfree, 2N), constraint gradients (nfree, k))."""
+        Sf, C = self.frame(x, q, G)
+        N = sla.null_space(C.T @ Sf, rcond=1e-13)
+        return Sf @ N, C
+
+    def frame(self, x, q=None, G=None):
+        """(Sf (nfree, 2N + k), C (nfree, k)): the reparametrisation directions and the
+        compensations before the constraints are imposed, and the constraint gradients; the
+        slip's directions are Sf's combinations with C^T Sf c = 0 (:meth:`directions`)."""
         from membrane_fem.dissipation import l2_coefficients
 
         op, fr = self.op, self.curve.free
         q = self.curve.jet(x) if q is None else q
-        G = keep_gradients(op, x, q) if G is None else G
+        if G is None:
+            v = fn.Jet1.variables(q)
+            C = [op.tab.vector(fn.area_density(v).g)[fr]]
+            if self.volume:
+                C.append(op.tab.vector(fn.volume_density(v).g)[fr])
+        else:
+            C = [G[fr, 1]] + ([G[fr, 2]] if self.volume else [])
         S = reparametrisation_directions(self.curve, x, self.D2)[fr]
         M = op.tab.matrix(l2_coefficients(q, 1.0, 1.0))[np.ix_(fr, fr)]
-        C = [G[fr, 1]] + ([G[fr, 2]] if self.volume else [])
         comp = list(sla.cho_solve(sla.cho_factor(M), np.array(C).T).T)
         if op.flow.translation:
             # the rate of the centroid int z dS, not int s_z dS (the flow's translation
@@ -580,10 +617,7 @@ class SlavedSlip:
             # drifted the pear 8 R0/s (pear-membrane-free, 24 elements)
             C.append(op.tab.vector(fn.zmoment_density(fn.Jet1.variables(q)).g)[fr])
             comp.append(self.ez[fr])
-        C = np.array(C).T
-        Sf = np.hstack([S, np.array(comp).T])
-        N = sla.null_space(C.T @ Sf, rcond=1e-13)
-        return Sf @ N, C
+        return np.hstack([S, np.array(comp).T]), np.array(C).T
 
     def _stiffness(self, x, q=None, G=None, spacing=None):
         """(Sc, dE/dx on the free DOFs, dF/dx . Sc, K): the slip's directions, gradients and
@@ -628,6 +662,116 @@ class SlavedSlip:
         s = np.zeros(curve.ndof)
         s[fr] = Sc @ a
         return s, -0.5 * float(gE @ s[fr])
+
+    def linearisation(self, x, q=None):
+        """(s (ndof,), W_slip, J (nfree, nfree)): the flow's slip (:meth:`__call__`) and its
+        exact Jacobian ds/dx on the free DOFs, or J = None where the slip's Hessian K is
+        floored (its |eigenvalue| or :data:`SLAVED_FLOOR` acts: the slip is then not the
+        smooth map differentiated here; the caller takes differences instead).
+
+        Basis free: s = Sf c with c, nu solving the slip's KKT system in the frame
+        (:meth:`frame`) [[Kf, A^T], [A, 0]] [c; nu] = [-Sf^T g / time; 0], Kf = Sf^T H Sf +
+        b Sf_p^T Sf_p (H, g the Hessian and gradient of F = E + spacing P_s, b the pole
+        stiffness's coefficient as in :meth:`__call__`, Sf_p the pole slope rows), A = C^T Sf;
+        the same s as the null-space form when K is positive definite. Its derivative, with
+        dSf from :func:`reparametrisation_derivatives` (S linear in x) and the compensations'
+        d(M^-1 C_k) = M^-1 (Hess C_k - d(M z_k)/dx), z_k = M^-1 C_k (the mass matrix's
+        derivative by :func:`membrane_fem.dynamics.coefficient_derivative`), d(H s)/dx the
+        central difference of H along s (third derivatives are symmetric), and the
+        constraints' Hessians Hess C_k from their densities' jets. The pole stiffness's
+        coefficient b is held at its value at x (its x dependence, through K's largest diagonal
+        entry in the null-space basis, is left out: measured 2.5e-4 of J with the slaving's
+        1e-6, 1.8e-6 with the flow's 1e-8, against 8.7e-7 without; test_jacobian.py)."""
+        from membrane_fem.dissipation import l2_coefficients
+        from membrane_fem.dynamics import coefficient_derivative
+        from membrane_fem.functionals import Jet2
+
+        op, fr, curve, tab = self.op, self.curve.free, self.curve, self.op.tab
+        q = curve.jet(x) if q is None else q
+        Sf, C = self.frame(x, q)
+        N = sla.null_space(C.T @ Sf, rcond=1e-13)
+        Sc = Sf @ N
+
+        def derivatives(xx, qq=None):
+            """(dE/dx, dF/dx, d2F/dx2) on the free DOFs."""
+            qq = curve.jet(xx) if qq is None else qq
+            e = fn.energy_density(Jet2.variables(qq), c0=op.flow.c0)
+            gE = tab.vector(e.g)
+            g, H = gE, tab.matrix(e.h)
+            if self.spacing:
+                _, gs, Hs, gL = fn.spacing_penalty(curve, xx, tab=tab)
+                g = g + self.spacing * gs
+                H = H + self.spacing * (Hs - 2.0 * np.outer(gL, gL))
+            return gE[fr], g[fr], H[np.ix_(fr, fr)]
+
+        gE, g, H = derivatives(x, q)
+        K = Sc.T @ H @ Sc
+        K = 0.5 * (K + K.T)
+        b = 0.0
+        pr = self._pole_rows
+        if self.flow_pole_stiffness:
+            B = Sc[pr]
+            b = (self.flow_pole_stiffness * float(np.abs(np.diag(K)).max())
+                 / max(float(np.max(np.sum(B * B, axis=1))), 1e-300))
+            K = K + b * (B.T @ B)
+        lam = np.linalg.eigvalsh(K)
+        if lam[0] <= self.floor * np.abs(lam).max():
+            return (*self(x, q), None)
+        p, k, n, t = Sf.shape[1], C.shape[1], fr.size, self.time
+        Sp = Sf[pr]
+        Kf = Sf.T @ H @ Sf + b * (Sp.T @ Sp)
+        A = C.T @ Sf
+        Mk = np.zeros((p + k, p + k))
+        Mk[:p, :p] = 0.5 * (Kf + Kf.T)
+        Mk[:p, p:] = A.T
+        Mk[p:, :p] = A
+        lu = sla.lu_factor(Mk, check_finite=False)
+        sol = sla.lu_solve(lu, np.concatenate([-(Sf.T @ g) / t, np.zeros(k)]), check_finite=False)
+        c, nu = sol[:p], sol[p:]
+        sv = Sf @ c  # the slip on the free DOFs
+        # the constraints' Hessians and the compensations' derivatives
+        J2 = Jet2.variables(q)
+        dens = [fn.area_density] + ([fn.volume_density] if self.volume else [])
+        HC = [tab.matrix(d(J2).h)[np.ix_(fr, fr)] for d in dens]
+        if op.flow.translation:
+            HC.append(tab.matrix(fn.zmoment_density(J2).h)[np.ix_(fr, fr)])
+        M = tab.matrix(l2_coefficients(q, 1.0, 1.0))[np.ix_(fr, fr)]
+        Mf = sla.cho_factor(M)
+        ns = p - k  # Sf's reparametrisation columns; then the compensations (and ez)
+        dcomp = []  # d(M^-1 C_k)/dx, (nfree, nfree), for the compensations built from M
+        for i in range(len(dens)):
+            z = np.zeros(curve.ndof)
+            z[fr] = Sf[:, ns + i]
+            dMz = tab.matrix(coefficient_derivative(lambda qq: l2_coefficients(qq, 1.0, 1.0),
+                                                    q, curve.jet(z)))[np.ix_(fr, fr)]
+            dcomp.append(sla.cho_solve(Mf, HC[i] - dMz))
+        Ps = np.zeros(n)
+        Ps[pr] = sv[pr]
+        w = g / t + H @ sv + C @ nu + b * Ps  # the frozen vector of d(Sf^T w)/dx
+        wf = np.zeros(curve.ndof)
+        wf[fr] = w
+        Aw, Bc = reparametrisation_derivatives(curve, wf, c[:ns], self.D2)
+        dSw = np.zeros((p, n))
+        dSw[:ns] = Aw[:, fr]
+        dSc = Bc[np.ix_(fr, fr)]
+        for i, dz in enumerate(dcomp):
+            dSw[ns + i] = dz.T @ w
+            dSc = dSc + c[ns + i] * dz
+        dCs = np.array([sv @ h for h in HC])  # d(C^T s)/dx at fixed s
+        es = 1e-6 / max(float(np.abs(sv).max()), 1e-300)
+        xp, xm = x.copy(), x.copy()
+        xp[fr] += es * sv
+        xm[fr] -= es * sv
+        dHs = (derivatives(xp)[2] - derivatives(xm)[2]) / (2.0 * es)
+        Hnu = sum(nk * h for nk, h in zip(nu, HC))
+        dSp = np.zeros_like(dSc)
+        dSp[pr] = dSc[pr]
+        r1 = -(dSw + Sf.T @ (H / t + dHs + Hnu) + Sf.T @ (H @ dSc) + b * (Sf.T @ dSp))
+        r2 = -(dCs + C.T @ dSc)
+        dsol = sla.lu_solve(lu, np.vstack([r1, r2]), check_finite=False)
+        s = np.zeros(curve.ndof)
+        s[fr] = sv
+        return s, -0.5 * float(gE @ sv), dSc + Sf @ dsol[:p]
 
     def slave(self, x, projection, maxiter: int = SLAVED_INITIAL_ITERATIONS, tol=1e-13):
         """Carry x's parametrisation to the slaved one: Newton steps s(time = 1), each followed
@@ -814,6 +958,30 @@ class FemModel:
             # P2+slaved: "array must not contain infs or NaNs" at t = 0.0747 s)
             raise FloatingPointError("non-finite velocity")
         return ydot, W, W_slip
+
+    @property
+    def has_jacobian(self) -> bool:
+        """Whether :meth:`jacobian` applies: the material-mesh flows (with or without the
+        slaved slip), not the ALE mesh motion nor the normal force."""
+        return not (self.ale or self.normal_force)
+
+    def jacobian(self, y):
+        """d ydot / dy (n, n) from the flow's and the slip's exact linearisations
+        (:meth:`~membrane_fem.dynamics.FlowOperator.linearisation`, :meth:`SlavedSlip.
+        linearisation`), for the implicit integrators in place of n forward differences of
+        :meth:`velocity`; None where the slip's Hessian is floored (then differences). Measured
+        at 64 elements (stomatocyte-l2, slaved): 0.03 s against 2 to 3 s, agreeing with the
+        differences to their own noise (tests/membrane_fem/test_jacobian.py)."""
+        if not self.has_jacobian:
+            return None
+        x = self.x(y)
+        J = self.op.linearisation(x)[3]
+        if self.slip is not None:
+            Js = self.slip.linearisation(x)[2]
+            if Js is None:
+                return None
+            J = J + Js
+        return J
 
     def project(self, y):
         return self.projection(y)
