@@ -2,14 +2,15 @@
 
     python benchmarks/bench_slip.py [--elements 48,64] [--repeat 10]
 
-The slaved stomatocytes spend most of their time in this evaluation: Radau's finite-difference
-Jacobian takes one per free DOF (at 64 elements, 226 Jacobians of 257 columns made 58000 of the
-88181 evaluations of stomatocyte-membrane, 2026-12-24). For stomatocyte-membrane's start
-("P2/2+slaved+convex") it prints the milliseconds of the flow's velocity, of the slip and of
-both, with the slip's spacing functional assembled from the curve's tables (the solver's path)
-and, as the baseline in the same run, by scikit-fem's forms (the best of five batches each, the two
-alternating);
-then their ratio and the largest difference of the two velocities.
+The slaved stomatocytes spent most of their time in this evaluation while Radau's Jacobian was
+forward differences, one per free DOF (at 64 elements, 226 Jacobians of 257 columns made 58000 of
+the 88181 evaluations of stomatocyte-membrane, 2026-12-24); since then the model gives its exact
+Jacobian on a material mesh (bench_jacobian.py), and this evaluation is the Newton iterations'.
+For stomatocyte-membrane's start ("P2/2+slaved+convex") it prints the milliseconds of the
+flow's velocity, of the slip and of both, with the slip's spacing functional assembled from the
+curve's tables (the solver's path) and, as the baseline in the same run, by scikit-fem's forms
+(the best of five batches each, the two alternating); then their ratio and the largest
+difference of the two velocities.
 """
 from __future__ import annotations
 
