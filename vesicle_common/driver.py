@@ -77,8 +77,8 @@ Outputs in ``out`` (default ``runs/<name>``):
 * ``summary.json`` (also returned): status ("finished", "stalled", "interrupted" or
   "failed: <reason>"), message, final_energy, relaxation_time (s), energy_identity_error,
   area_error, volume_error, steps, rejected, nfev, njev (jacobian: "model" where the model's own
-  Jacobian fed the implicit methods, njev_differences of them taken by differences), seconds
-  (wall, summed over resumes),
+  Jacobian fed an implicit method, njev_differences of them taken by differences; None for the
+  explicit methods), seconds (wall, summed over resumes),
   resumed (how many times), surface, checkpoint and more, see :func:`run`;
 * ``energy.png`` (e(t), W(t) log-log, log(e - e_inf) with the fitted line) and ``shapes.png``;
 * ``surface/surface_NNNN.vtu`` + ``surface/surface.pvd`` (times in s): the surface of revolution
@@ -423,20 +423,22 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                 (ydot, W), Ws = model.velocity(y), model.observe(y)["W_slip"]
             return np.concatenate([ydot, [2.0 * W, 2.0 * Ws]])
 
+    cls = METHODS[itg.method]
     jac = None
-    if opts.get("jacobian", "model") == "model" and getattr(model, "has_jacobian", False):
+    if cls.uses_jacobian and opts.get("jacobian", "model") == "model" \
+            and getattr(model, "has_jacobian", False):
         def jac(t, Y):
             try:
                 return model.jacobian(Y[:n])
             except STAGE_ERRORS:  # the integrator takes differences at this state instead
                 return None
-    summary["jacobian"] = "model" if jac is not None else "differences"
+    summary["jacobian"] = (None if not cls.uses_jacobian
+                           else "model" if jac is not None else "differences")
 
     proj = _Projection(model, n)
     every = sc.output.every / tau
     until = None if itg.until == "equilibrium" else itg.until / tau
     fingerprint = scene_fingerprint(sc)
-    cls = METHODS[itg.method]
     if outdir is not None and outdir.is_dir():  # temporaries of a killed run's writes
         for stale in [*outdir.glob(".tmp-*"), *outdir.glob("surface/.tmp-*")]:
             stale.unlink(missing_ok=True)

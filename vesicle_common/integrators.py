@@ -84,6 +84,8 @@ class Integrator:
     can_adapt = False
     #: the method keeps f(t, y) of the current state (set at the start and after a projection)
     keeps_f = False
+    #: the method takes Jacobians (the implicit ones; ``jac`` is used only then)
+    uses_jacobian = False
 
     def __init__(self, fun, t0, y0, t_bound, h=None, rtol=1e-6, atol=1e-9, max_step=np.inf,
                  adaptive=None, first_step=None, project=None, quadrature=0, jac=None):
@@ -449,6 +451,7 @@ class BDF2(Integrator):
 
     order = 2
     can_adapt = True
+    uses_jacobian = True
     newton_tol = 1e-12      # fixed step: |dy|_max <= tol (1 + |y|_max)
     newton_rtol = 1e-3      # adaptive: scaled RMS norm of the Newton update <= this
     newton_maxiter = 8
@@ -604,6 +607,7 @@ class Radau(Integrator):
     order = 5
     can_adapt = True
     keeps_f = True
+    uses_jacobian = True
     C = np.array([(4 - S6) / 10, (4 + S6) / 10, 1.0])
     A = np.array([[(88 - 7 * S6) / 360, (296 - 169 * S6) / 1800, (-2 + 3 * S6) / 225],
                   [(296 + 169 * S6) / 1800, (88 + 7 * S6) / 360, (-2 - 3 * S6) / 225],

@@ -212,6 +212,14 @@ def test_a_run_with_the_model_jacobian_matches_differences(tmp_path):
     assert a["nfev"] < b["nfev"]
 
 
+def test_explicit_methods_record_no_jacobian(tmp_path):
+    sc = loads(mode_scene(diss="l2", until=2e-7, every=1e-7, amp=0.05, n=6, mesh="material")
+               .replace('method = "radau"', 'method = "rk4"\nstep = 2e-8'))
+    with driver.options(plots=False, surfaces=False):
+        s = driver.run(FemModel(sc), sc, tmp_path / "a", quiet=True)
+    assert s["status"] == "finished" and s["jacobian"] is None and s["njev"] == 0
+
+
 def test_driver_rejects_an_unknown_jacobian_option():
     with pytest.raises(ValueError, match="jacobian must be one of"):
         with driver.options(jacobian="analytic"):
