@@ -570,6 +570,11 @@ class SlavedSlip:
     -(1/2) dE/dx . s (:meth:`FemModel.observe`; the driver integrates it, :meth:`FemModel.
     velocity_slip`)."""
 
+    #: where K is floored (an eigenvalue below SLAVED_FLOOR of the largest, or negative),
+    #: :meth:`linearisation` holds the floor's change of K fixed (True) or gives no Jacobian
+    #: (False: the integrator takes differences)
+    floored_jacobian = True
+
     def __init__(self, op, volume: bool, time: float | None = None,
                  spacing: float | None = None, floor: float | None = None,
                  pole_stiffness: float | None = None, flow_pole_stiffness: float | None = None):
@@ -665,9 +670,12 @@ class SlavedSlip:
 
     def linearisation(self, x, q=None):
         """(s (ndof,), W_slip, J (nfree, nfree)): the flow's slip (:meth:`__call__`) and its
-        exact Jacobian ds/dx on the free DOFs, or J = None where the slip's Hessian K is
-        floored (its |eigenvalue| or :data:`SLAVED_FLOOR` acts: the slip is then not the
-        smooth map differentiated here; the caller takes differences instead).
+        exact Jacobian ds/dx on the free DOFs. Where the slip's Hessian K is floored (its
+        |eigenvalue| or :data:`SLAVED_FLOOR` acts) the floor's change of K is held fixed in the
+        frame, which gives the same s and an approximate J (measured 4e-2 relative on an
+        indefinite K, its fastest rates within 1 %; test_jacobian.py), or, with
+        ``floored_jacobian = False``, J = None (the caller takes differences). Measured: the
+        stomatocyte-l2 start at 128 elements is floored (smallest eigenvalue at the floor).
 
         Basis free: s = Sf c with c, nu solving the slip's KKT system in the frame
         (:meth:`frame`) [[Kf, A^T], [A, 0]] [c; nu] = [-Sf^T g / time; 0], Kf = Sf^T H Sf +
@@ -714,12 +722,18 @@ class SlavedSlip:
             b = (self.flow_pole_stiffness * float(np.abs(np.diag(K)).max())
                  / max(float(np.max(np.sum(B * B, axis=1))), 1e-300))
             K = K + b * (B.T @ B)
-        lam = np.linalg.eigvalsh(K)
-        if lam[0] <= self.floor * np.abs(lam).max():
-            return (*self(x, q), None)
+        lam, Q = np.linalg.eigh(K)
         p, k, n, t = Sf.shape[1], C.shape[1], fr.size, self.time
         Sp = Sf[pr]
         Kf = Sf.T @ H @ Sf + b * (Sp.T @ Sp)
+        floored = lam <= self.floor * np.abs(lam).max()
+        if floored.any():
+            if not self.floored_jacobian:
+                return (*self(x, q), None)
+            # the floor's change of K, Q diag(|lam|_floored - lam) Q^T, held fixed in the frame
+            d = np.maximum(np.abs(lam), self.floor * np.abs(lam).max()) - lam
+            NQ = N @ Q[:, floored]
+            Kf = Kf + (NQ * d[floored]) @ NQ.T
         A = C.T @ Sf
         Mk = np.zeros((p + k, p + k))
         Mk[:p, :p] = 0.5 * (Kf + Kf.T)
@@ -969,8 +983,9 @@ class FemModel:
         """d ydot / dy (n, n) from the flow's and the slip's exact linearisations
         (:meth:`~membrane_fem.dynamics.FlowOperator.linearisation`, :meth:`SlavedSlip.
         linearisation`), for the implicit integrators in place of n forward differences of
-        :meth:`velocity`; None where the slip's Hessian is floored (then differences). Measured
-        at 64 elements (stomatocyte-l2, slaved): 0.03 s against 2 to 3 s, agreeing with the
+        :meth:`velocity` (approximate where the slip's Hessian is floored, or None there with
+        ``slip.floored_jacobian = False``: :meth:`SlavedSlip.linearisation`). Measured at 64
+        elements (stomatocyte-l2, slaved): 0.03 s against 2 to 3 s, agreeing with the
         differences to their own noise (tests/membrane_fem/test_jacobian.py)."""
         if not self.has_jacobian:
             return None

@@ -177,12 +177,21 @@ def test_model_jacobian_is_the_derivative_of_its_velocity(diss, pressure):
     assert _rel(J, _central(lambda z: m.velocity(z)[0], m.y0)) < 1e-5
 
 
-def test_model_jacobian_is_none_where_the_slip_hessian_is_floored():
+def test_model_jacobian_where_the_slip_hessian_is_floored():
     """A random 1e-3 displacement of the slaved start makes the slip's Hessian indefinite
-    (smallest eigenvalue -8.6e-3): the slip there is not the smooth map the linearisation
-    differentiates, and the integrator takes differences."""
+    (smallest eigenvalue -8.6e-3; the slip uses |eigenvalue| there). The linearisation holds
+    the floor's change of K fixed: measured 3.9e-2 relative to central differences (the slip's
+    part 0.105), its three fastest rates within 1 % (-2918, -1723, -1106 against -2892, -1717,
+    -1104): a Newton matrix, not the exact derivative. With ``floored_jacobian = False`` it
+    gives none (the integrator then takes differences)."""
     sc, m = _model()
     y = m.y0 + 1e-3 * np.random.default_rng(3).standard_normal(m.y0.size)
+    J = m.jacobian(y)
+    Jc = _central(lambda z: m.velocity(z)[0], y)
+    assert 1e-3 < _rel(J, Jc) < 0.1
+    fast, fast_c = np.sort(np.linalg.eigvals(J).real)[:3], np.sort(np.linalg.eigvals(Jc).real)[:3]
+    assert np.allclose(fast, fast_c, rtol=0.02)
+    m.slip.floored_jacobian = False
     assert m.slip.linearisation(m.x(y))[2] is None and m.jacobian(y) is None
 
 
