@@ -120,7 +120,12 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: (membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS, FEM_FAST_POLES_SCENES) the FEM fits
 #: 4.75113e-4 s at 64 elements (903 steps, 694 s; at 48 elements 4.8025e-4 with 1e-9 or 0),
 #: 1.1e-3 from the spline's 64 spans and 2.4e-3 from its 128, its excess over e_inf within
-#: 1.5e-4 / 6.8e-4 of the spline 128's at 2 / 3 ms (the spline's 64: 1.1e-4 / 4.4e-4)
+#: 1.5e-4 / 6.8e-4 of the spline 128's at 2 / 3 ms (the spline's 64: 1.1e-4 / 4.4e-4).
+#: With the FEM's exact Jacobian (membrane_fem.relaxation.FemModel.jacobian, 2026-12-24) the
+#: 64 elements take 263 s (24171 f evaluations against 95110) for the same tau_E, and 96
+#: elements finish (energy_tol 1e-12, 1894 steps, 1273 s beside another run): tau_E
+#: 4.739609e-4 s, 4.5e-6 from the spline's 128 spans, e 7.8e-10 apart, shapes 9.9e-7 R0
+#: (5.4e-7 aligned) apart over the run: every target met
 SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
                         "stomatocyte-membrane-stokes", "stomatocyte-l2")
 #: L2 scenes the FEM runs with its slaved L2 flow while the spline keeps the scene's own mesh.
@@ -163,10 +168,14 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: whose P2 admits no stretching mode; P2/2+slaved, 595 s) fit tau_E 0.02515 / 0.02510 s, 3 %
 #: above the end state's 0.02440 s, and end 1.6e-7 above the reference e (P2/2: shapes 5.7e-5
 #: R0 from the spline's 48). Since 2026-12-24 the spline runs the stomatocytes under local
-#: inextensibility with its slaved slip, which has no tail (SLAVED_SPLINE_SCENES, above)
+#: inextensibility with its slaved slip, which has no tail (SLAVED_SPLINE_SCENES, above).
+#: stomatocyte-l2 at 128 spans / 96 elements (run_case, the scene's energy_tol 1e-10, measured
+#: 2026-12-24 beside another run, 1445 s for the pair): tau 4.5e-6, e 7.9e-10, shapes 9.9e-7 R0
+#: (5.4e-7 aligned): every target met (SLAVED_SPLINE_SCENES, above, for the 1e-12 runs)
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
               ("pear-membrane-free", 48, 48), ("stomatocyte-l2", 48, 48),
+              ("stomatocyte-l2", 128, 96),
               ("stomatocyte-membrane", 48, 48), ("stomatocyte-stokes", 48, 48),
               ("stomatocyte-membrane-stokes", 48, 48), ("stomatocyte-l2-free", 48, 24))
 #: the wall limit of every "full" scene run, in place of the scene's own. It bounds the cost of
