@@ -125,7 +125,11 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: 64 elements take 263 s (24171 f evaluations against 95110) for the same tau_E, and 96
 #: elements finish (energy_tol 1e-12, 1894 steps, 1273 s beside another run): tau_E
 #: 4.739609e-4 s, 4.5e-6 from the spline's 128 spans, e 7.8e-10 apart, shapes 9.9e-7 R0
-#: (5.4e-7 aligned) apart over the run: every target met
+#: (5.4e-7 aligned) apart over the run: every target met; its excess over e_inf within
+#: 1.1e-4 of the spline 128's from 0.2 to 5 ms. The FEM at 128 elements does not confirm it:
+#: its convex spacing weight is 1000 (100 at 96; SLAVED_CONVEX_SPACINGS), two slip directions
+#: start at SLAVED_FLOOR, and it fits 4.8018e-4 s (1.3e-2 long) with shapes 1.6e-5 R0 off at
+#: 1 ms (3703 steps, 4258 s)
 SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
                         "stomatocyte-membrane-stokes", "stomatocyte-l2")
 #: L2 scenes the FEM runs with its slaved L2 flow while the spline keeps the scene's own mesh.
@@ -171,7 +175,8 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: inextensibility with its slaved slip, which has no tail (SLAVED_SPLINE_SCENES, above).
 #: stomatocyte-l2 at 128 spans / 96 elements (run_case, the scene's energy_tol 1e-10, measured
 #: 2026-12-24 beside another run, 1445 s for the pair): tau 4.5e-6, e 7.9e-10, shapes 9.9e-7 R0
-#: (5.4e-7 aligned): every target met (SLAVED_SPLINE_SCENES, above, for the 1e-12 runs)
+#: (5.4e-7 aligned): every target met (SLAVED_SPLINE_SCENES, above, for the 1e-12 runs and
+#: why the FEM at 128 elements does not: its convergence past 96 is not shown)
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
               ("pear-membrane-free", 48, 48), ("stomatocyte-l2", 48, 48),
