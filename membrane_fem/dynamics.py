@@ -231,12 +231,11 @@ class FlowOperator:
 
     def velocity(self, x: np.ndarray):
         """(xdot (ndof,), multipliers (m,), W) of the constrained flow at x."""
-        xdot, lam, W, _ = self._solve(x)
-        return xdot, lam, W
+        return self._solve(x)[:3]
 
     def _solve(self, x: np.ndarray, q=None):
-        """(xdot, multipliers, W, (solve, D, L)): ``solve(rhs)`` applies the KKT inverse (its
-        LU, equilibrated) to a (n + m, k) right-hand side, for :meth:`linearisation`."""
+        """(xdot, multipliers, W, solve): ``solve(rhs)`` applies the KKT inverse (its LU,
+        equilibrated) to a (n + m, k) right-hand side, for :meth:`linearisation`."""
         q = self.curve.jet(x) if q is None else q
         fr = self.free
         D = self.damping(x, q)[np.ix_(fr, fr)]
@@ -264,7 +263,7 @@ class FlowOperator:
         xdot = np.zeros(self.curve.ndof)
         xdot[fr] = sol[:n]
         W = 0.5 * float(sol[:n] @ D @ sol[:n])
-        return xdot, sol[n:], W, (solve, D, L)
+        return xdot, sol[n:], W, solve
 
     def linearisation(self, x: np.ndarray):
         """(xdot (ndof,), multipliers, W, J (nfree, nfree)): the flow's velocity and its exact
@@ -281,12 +280,12 @@ class FlowOperator:
         the translation column's by its density's gradient); d(D v)/dx of the local
         dissipations from central differences of their slot coefficients in each of the six
         jet slots, pointwise at the quadrature points (twelve evaluations of the coefficients,
-        vectorised over the points, instead of n KKT solves). The bulk fluid's d(D_st v)/dx is left out: with "stokes" J is that of the
-        flow with D_st frozen at x (the Newton iteration's matrix, not its residual; measured
-        in tests/membrane_fem/test_jacobian.py)."""
+        vectorised over the points, instead of n KKT solves). The bulk fluid's d(D_st v)/dx is
+        left out: with "stokes" J is that of the flow with D_st frozen at x (the Newton
+        iteration's matrix, not its residual; measured in tests/membrane_fem/test_jacobian.py)."""
         curve, tab, fr, f = self.curve, self.tab, self.free, self.flow
         q = curve.jet(x)
-        xdot, lam, W, (solve, D, L) = self._solve(x, q)
+        xdot, lam, W, solve = self._solve(x, q)
         n = fr.size
         qv = curve.jet(xdot)
         J2 = fn.Jet2.variables(q)

@@ -624,24 +624,39 @@ class SlavedSlip:
             comp.append(self.ez[fr])
         return np.hstack([S, np.array(comp).T]), np.array(C).T
 
-    def _stiffness(self, x, q=None, G=None, spacing=None):
-        """(Sc, dE/dx on the free DOFs, dF/dx . Sc, K): the slip's directions, gradients and
-        Hessian of F = E + spacing P_s on them (``spacing`` default ``self.spacing``)."""
+    def _derivatives(self, x, q=None, spacing=None):
+        """(dE/dx, dF/dx, d2F/dx2) on the free DOFs, F = E + spacing P_s (``spacing`` default
+        ``self.spacing``)."""
         from membrane_fem.functionals import Jet2
 
         op, fr, curve = self.op, self.curve.free, self.curve
         spacing = self.spacing if spacing is None else spacing
         q = curve.jet(x) if q is None else q
-        G = keep_gradients(op, x, q) if G is None else G
-        Sc, _ = self.directions(x, q, G)
-        gE = G[fr, 0]
-        H = op.tab.matrix(fn.energy_density(Jet2.variables(q), c0=op.flow.c0).h)
-        g = gE
+        e = fn.energy_density(Jet2.variables(q), c0=op.flow.c0)
+        gE = op.tab.vector(e.g)
+        g, H = gE, op.tab.matrix(e.h)
         if spacing:
             _, gs, Hs, gL = fn.spacing_penalty(curve, x, tab=op.tab)
-            g = g + spacing * gs[fr]
+            g = g + spacing * gs
             H = H + spacing * (Hs - 2.0 * np.outer(gL, gL))
-        return Sc, gE, Sc.T @ g, Sc.T @ H[np.ix_(fr, fr)] @ Sc
+        return gE[fr], g[fr], H[np.ix_(fr, fr)]
+
+    def _stiffness(self, x, q=None, G=None, spacing=None):
+        """(Sc, dE/dx on the free DOFs, dF/dx . Sc, K): the slip's directions, gradients and
+        Hessian of F = E + spacing P_s on them (``spacing`` default ``self.spacing``)."""
+        q = self.curve.jet(x) if q is None else q
+        Sc, _ = self.directions(x, q, G)
+        gE, g, H = self._derivatives(x, q, spacing)
+        return Sc, gE, Sc.T @ g, Sc.T @ H @ Sc
+
+    def _pole_coefficient(self, K, Sc, pole) -> float:
+        """b of the metric stiffness b B^T B along the pole slope DOFs (B = their rows of Sc):
+        ``pole`` times K's largest diagonal entry over B's largest squared row."""
+        if not pole:
+            return 0.0
+        B = Sc[self._pole_rows]
+        return (pole * float(np.abs(np.diag(K)).max())
+                / max(float(np.max(np.sum(B * B, axis=1))), 1e-300))
 
     def convex_spacing(self, x, weights=SLAVED_CONVEX_SPACINGS) -> tuple[float, list]:
         """(the first spacing weight in ``weights`` whose slip Hessian K at x is positive
@@ -656,11 +671,11 @@ class SlavedSlip:
         fr, curve = self.curve.free, self.curve
         Sc, gE, gS, K = self._stiffness(x, q, G)
         K = 0.5 * (K + K.T)
-        pole = self.flow_pole_stiffness if pole_stiffness is None else pole_stiffness
-        if pole:
-            B = Sc[self._pole_rows]  # the pole slope DOFs' rows of the directions
-            K = K + (pole * float(np.abs(np.diag(K)).max())
-                     / max(float(np.max(np.sum(B * B, axis=1))), 1e-300)) * (B.T @ B)
+        b = self._pole_coefficient(
+            K, Sc, self.flow_pole_stiffness if pole_stiffness is None else pole_stiffness)
+        if b:
+            B = Sc[self._pole_rows]
+            K = K + b * (B.T @ B)
         lam, Q = np.linalg.eigh(K)
         lam = np.maximum(np.abs(lam), self.floor * np.abs(lam).max())
         a = -(Q @ ((Q.T @ gS) / lam)) / (self.time if time is None else time)
@@ -700,28 +715,13 @@ class SlavedSlip:
         N = sla.null_space(C.T @ Sf, rcond=1e-13)
         Sc = Sf @ N
 
-        def derivatives(xx, qq=None):
-            """(dE/dx, dF/dx, d2F/dx2) on the free DOFs."""
-            qq = curve.jet(xx) if qq is None else qq
-            e = fn.energy_density(Jet2.variables(qq), c0=op.flow.c0)
-            gE = tab.vector(e.g)
-            g, H = gE, tab.matrix(e.h)
-            if self.spacing:
-                _, gs, Hs, gL = fn.spacing_penalty(curve, xx, tab=tab)
-                g = g + self.spacing * gs
-                H = H + self.spacing * (Hs - 2.0 * np.outer(gL, gL))
-            return gE[fr], g[fr], H[np.ix_(fr, fr)]
-
-        gE, g, H = derivatives(x, q)
+        gE, g, H = self._derivatives(x, q)
         K = Sc.T @ H @ Sc
         K = 0.5 * (K + K.T)
-        b = 0.0
         pr = self._pole_rows
-        if self.flow_pole_stiffness:
-            B = Sc[pr]
-            b = (self.flow_pole_stiffness * float(np.abs(np.diag(K)).max())
-                 / max(float(np.max(np.sum(B * B, axis=1))), 1e-300))
-            K = K + b * (B.T @ B)
+        b = self._pole_coefficient(K, Sc, self.flow_pole_stiffness)
+        if b:
+            K = K + b * (Sc[pr].T @ Sc[pr])
         lam, Q = np.linalg.eigh(K)
         p, k, n, t = Sf.shape[1], C.shape[1], fr.size, self.time
         Sp = Sf[pr]
@@ -776,7 +776,7 @@ class SlavedSlip:
         xp, xm = x.copy(), x.copy()
         xp[fr] += es * sv
         xm[fr] -= es * sv
-        dHs = (derivatives(xp)[2] - derivatives(xm)[2]) / (2.0 * es)
+        dHs = (self._derivatives(xp)[2] - self._derivatives(xm)[2]) / (2.0 * es)
         Hnu = sum(nk * h for nk, h in zip(nu, HC))
         dSp = np.zeros_like(dSc)
         dSp[pr] = dSc[pr]

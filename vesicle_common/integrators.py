@@ -178,8 +178,6 @@ class Integrator:
     #: trailing pure-quadrature components (module docstring; a state without it: none)
     quadrature = 0
 
-    #: the caller's Jacobian (module docstring); None: forward differences
-    jac = None
     #: Jacobians taken by forward differences although ``jac`` was given (it returned None)
     njev_differences = 0
 
