@@ -1,14 +1,18 @@
-"""Cost of one Jacobian of the FEM's flow: the model's exact one against forward differences.
+"""Cost of one Jacobian of the flow: the model's against forward differences, per solver.
 
-    python benchmarks/bench_jacobian.py [--elements 48,64] [--scenes stomatocyte-l2,...]
+    python benchmarks/bench_jacobian.py [--solver fem|spline|both] [--elements 48,64]
+                                        [--scenes stomatocyte-l2,...]
 
 Radau and BDF2 take a Jacobian of the flow at the start and whenever Newton fails. Forward
-differences cost one velocity evaluation per free DOF (4N); the model's
-(:meth:`membrane_fem.relaxation.FemModel.jacobian`) is the flow's and the slaved slip's exact
-linearisation, a few assemblies and one KKT solve with many right-hand sides. For each scene's
-start (material mesh, the cross-code study's FEM settings) it prints the seconds of each
-(the best of ``--repeat``), their ratio, and the relative difference of the two matrices
-(Frobenius; the differences' own noise is of this order).
+differences cost one velocity evaluation per DOF (the FEM's 4N free ones, the spline's 2n
+control-point coordinates). The FEM's (:meth:`membrane_fem.relaxation.FemModel.jacobian`) is
+the flow's and the slaved slip's exact linearisation; the spline's
+(:meth:`spline_ref.relaxation.SplineModel.jacobian`, the slaved flows only) leaves out the
+flow's terms of first order in its velocity and the slip's in its amplitude, and takes the
+slip frame's derivative by differences of the frame alone. For each scene's start (material
+mesh, the cross-code study's settings) it prints the seconds of each (the best of
+``--repeat``), their ratio, and the relative difference of the two matrices (Frobenius; for
+the FEM the differences' own noise is of this order).
 """
 from __future__ import annotations
 
@@ -44,9 +48,13 @@ def main(argv=None) -> int:
     ap.add_argument("--elements", default="48,64")
     ap.add_argument("--scenes", default=",".join(SETTINGS))
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--solver", default="both", choices=("fem", "spline", "both"))
     args = ap.parse_args(argv)
-    print(f"{'scene':<22} {'N':>4} {'DOFs':>5} {'model [s]':>10} {'differences [s]':>16} "
-          f"{'ratio':>7} {'|J_m - J_d| / |J_d|':>20}")
+    from spline_ref import relaxation as SR
+
+    print(f"{'solver':<7} {'scene':<22} {'N':>4} {'DOFs':>5} {'model [s]':>10} "
+          f"{'differences [s]':>16} {'ratio':>7} {'|J_m - J_d| / |J_d|':>20}")
+    solvers = ("fem", "spline") if args.solver == "both" else (args.solver,)
     with threadpool_limits(limits=1, user_api="blas"):
         for name in args.scenes.split(","):
             if name not in SETTINGS:
@@ -54,8 +62,12 @@ def main(argv=None) -> int:
             sc = load(name)
             sc = dataclasses.replace(sc, discretization=dataclasses.replace(
                 sc.discretization, mesh="material"))
-            for el in (int(e) for e in args.elements.split(",")):
-                m = FR.FemModel(sc, el, SETTINGS[name])
+            for solver, el in ((s_, int(e)) for s_ in solvers for e in args.elements.split(",")):
+                if solver == "fem":
+                    m = FR.FemModel(sc, el, SETTINGS[name])
+                else:
+                    m = SR.SplineModel(dataclasses.replace(sc, discretization=dataclasses.replace(
+                        sc.discretization, elements=el)), slip=True)
                 y = m.y0
 
                 def f(t, z):
@@ -64,11 +76,11 @@ def main(argv=None) -> int:
                 tm, Jm = _best(lambda: m.jacobian(y), args.repeat)
                 td, Jd = _best(lambda: fd_jacobian(f, 0.0, y, f(0.0, y)), 1)
                 if Jm is None:
-                    print(f"{name:<22} {el:>4} {y.size:>5}  (the slip's Hessian is floored "
-                          f"here: the model takes differences)")
+                    print(f"{solver:<7} {name:<22} {el:>4} {y.size:>5}  (the slip's Hessian "
+                          f"is floored here: the model takes differences)")
                     continue
                 err = np.linalg.norm(Jm - Jd) / np.linalg.norm(Jd)
-                print(f"{name:<22} {el:>4} {y.size:>5} {tm:>10.4f} {td:>16.3f} "
+                print(f"{solver:<7} {name:<22} {el:>4} {y.size:>5} {tm:>10.4f} {td:>16.3f} "
                       f"{td / tm:>7.0f} {err:>20.1e}", flush=True)
     return 0
 

@@ -494,22 +494,95 @@ def flow_velocity(basis: SplineBasis, P, dissipation=("l2",), C0: float = 0.0, k
     with W the dissipation potential; along the flow dE/dt = dE/dP . Pdot = -2 W.
     ``geom`` (the Geometry of P) and ``gradient`` (dE/dP) may be passed by a caller that has them.
     """
+    A, f, _ = _flow_system(basis, P, dissipation, C0, kappa, volume, drop, mu_hat, mu_tilde, mu,
+                           mu_b, coarsen, geom, gradient)
+    sol = _kkt_solve(A, np.concatenate([f, np.zeros(A.shape[0] - f.size)]))
+    n2 = f.size
+    Pdot, lam = sol[:n2], sol[n2:]
+    return Pdot, lam, 0.5 * Pdot @ A[:n2, :n2] @ Pdot
+
+
+def flow_linearisation(basis: SplineBasis, P, dissipation=("l2",), C0: float = 0.0,
+                       kappa: float = 1.0, volume: bool = False, drop: int = 1,
+                       mu_hat: float = 1.0, mu_tilde=None, mu: float = 1.0, mu_b: float = 1.0,
+                       coarsen: int = PRESSURE_COARSENING, geom: Geometry | None = None,
+                       gradient=None):
+    """(Pdot, lambda, W, J): :func:`flow_velocity` and J (2n, 2n), its derivative d Pdot/dP
+    up to the terms of first order in Pdot: the KKT system with the right-hand sides
+    [-(d2E/dP2 + d(L lambda)/dP), 0] (:func:`constraint_curvature`). Left out: dD/dP Pdot and
+    d(L^T)/dP Pdot (and with bulk fluid the damping's own derivative), so J is exact where the
+    flow is at rest; for the implicit integrators' Newton iterations (measured against central
+    differences: tests/spline_ref/test_jacobian.py)."""
     geom = Geometry(basis, P) if geom is None else geom
-    f = -(F.energy(C0=C0, kappa=kappa).gradient(geom) if gradient is None else gradient)
+    A, f, energy = _flow_system(basis, P, dissipation, C0, kappa, volume, drop, mu_hat, mu_tilde,
+                                mu, mu_b, coarsen, geom, gradient)
+    n2, m = f.size, A.shape[0] - f.size
+    sol = _kkt_solve(A, np.concatenate([f, np.zeros(m)]))
+    Pdot, lam = sol[:n2], sol[n2:]
+    rhs = np.zeros((n2 + m, n2))
+    rhs[:n2] = -(energy.hessian(geom) + constraint_curvature(geom, lam, dissipation, volume,
+                                                              drop, coarsen))
+    return Pdot, lam, 0.5 * Pdot @ A[:n2, :n2] @ Pdot, _kkt_solve(A, rhs)[:n2]
+
+
+def constraint_curvature(geom: Geometry, lam, dissipation=("l2",), volume: bool = False,
+                         drop: int = 1, coarsen: int = PRESSURE_COARSENING) -> np.ndarray:
+    """(2n, 2n) d(L lambda)/dP at fixed lambda, L of :func:`flow_constraints` (the same
+    columns, the same order): the multipliers times the Hessians of the constrained
+    quantities. The pole rows are constant; a local inextensibility column is the gradient of
+    the local area ∫ q_I dS (:func:`local_areas`), so together they give the Hessian of
+    ∫ sigma dS with sigma = sum_I lambda_I q_I; the global area and the volume give their
+    Hessians; the translation column ∫ zdot 2 pi r |C'| du (:func:`translation_rate`) its
+    derivative in r and |C'|."""
+    basis = geom.basis
+    names, stokes = _split_stokes(dissipation)
+    lam = np.asarray(lam, dtype=float)
+    k = pole_rows(basis.n).shape[0]
+    out = np.zeros((2 * basis.n, 2 * basis.n))
+    if stokes or "membrane" in names:
+        space = pressure_basis(basis, drop, coarsen)
+        q = space.R @ lam[k:k + space.n]  # the tension on the fine pressure basis
+        sigma = np.einsum("eqk,ek->eq", space.fine.N[0], q[space.fine.conn])
+        out += F.assemble_matrix(geom, F.area().second_jet_derivative(geom) * sigma)
+        k += space.n
+        if not stokes:
+            d2f = np.zeros((6, 6) + geom.r.shape)
+            d2f[3, 0] = TWO_PI * geom.a
+            d2f[3, 1] = TWO_PI * geom.r * geom.r1 / geom.a
+            d2f[3, 4] = TWO_PI * geom.r * geom.z1 / geom.a
+            out += lam[k] * F.assemble_matrix(geom, d2f)
+            k += 1
+    else:
+        out += lam[k] * F.area().hessian(geom)
+        k += 1
+    if volume or stokes:
+        out += lam[k] * F.volume().hessian(geom)
+        k += 1
+    if k != lam.size:
+        raise ValueError(f"{lam.size} multipliers for {k} constraint columns")
+    return out
+
+
+def _flow_system(basis, P, dissipation, C0, kappa, volume, drop, mu_hat, mu_tilde, mu, mu_b,
+                 coarsen, geom, gradient):
+    """(KKT matrix [[D, L], [L^T, 0]], the force -dE/dP, the energy functional)."""
+    geom = Geometry(basis, P) if geom is None else geom
+    energy = F.energy(C0=C0, kappa=kappa)
+    f = -(energy.gradient(geom) if gradient is None else gradient)
     D = flow_damping(basis, geom, P, dissipation, mu_hat=mu_hat, mu_tilde=mu_tilde, mu=mu,
                      mu_b=mu_b)
     L = flow_constraints(geom, dissipation, volume=volume, drop=drop, coarsen=coarsen)
     m = L.shape[1]
-    A = np.block([[D, L], [L.T, np.zeros((m, m))]])
-    rhs = np.concatenate([f, np.zeros(m)])
+    return np.block([[D, L], [L.T, np.zeros((m, m))]]), f, energy
+
+
+def _kkt_solve(A, rhs):
     try:
-        sol = np.linalg.solve(A, rhs)
+        return np.linalg.solve(A, rhs)
     except np.linalg.LinAlgError:
         # dependent constraint columns (e.g. at a sphere, where the volume rate lies in the span
         # of the local inextensibility): the velocity is still unique, the multipliers are not
-        sol = np.linalg.lstsq(A, rhs, rcond=None)[0]
-    Pdot, lam = sol[: D.shape[0]], sol[D.shape[0]:]
-    return Pdot, lam, 0.5 * Pdot @ D @ Pdot
+        return np.linalg.lstsq(A, rhs, rcond=None)[0]
 
 
 # ------------------------------------------------------------------------------ relaxation

@@ -50,6 +50,7 @@ a crawl at 2e-6 s steps), tau_E 0.05636 s (the FEM at 48: 0.05589 s).
 from __future__ import annotations
 
 import numpy as np
+from scipy import sparse
 from threadpoolctl import threadpool_limits
 
 from vesicle_common import driver
@@ -445,6 +446,7 @@ class SlavedSlip:
         self.basis, self.volume, self.translation = basis, volume, translation
         self.spacing, self.time, self.floor = float(spacing), float(time), float(floor)
         self.T = pole_map(basis.n, fix_translation=False)
+        self.Ts = sparse.csr_matrix(self.T)  # a 0/1 selection: T^T M T without dense products
         self.ez = np.zeros(2 * basis.n)
         self.ez[basis.n:] = 1.0
         self.energy = F.energy(C0=c0)
@@ -453,34 +455,121 @@ class SlavedSlip:
     def directions(self, P, geom: Geometry | None = None) -> np.ndarray:
         """(2n, k) Sc at P: directions with dS/dP . s = 0 (dV/dP . s = 0, d(int z dS)/dP . s
         = 0) exactly."""
-        from .dissipation import damping
-
-        g = Geometry(self.basis, P) if geom is None else geom
-        T = self.T
-        S = reparametrisation_directions(self.basis, P, g)
-        # the L2 mass ∫ U . V dS: the l2 damping with unit normal and tangential weights
-        MT = T.T @ damping(g, ("l2",), mu_hat=1.0, mu_tilde=1.0) @ T
-        C = [F.area().gradient(g)] + ([F.volume().gradient(g)] if self.volume else [])
-        comp = [T @ np.linalg.solve(MT, T.T @ c) for c in C]
-        if self.translation:
-            C.append(F.zmoment().gradient(g))
-            comp.append(self.ez)
-        C = np.array(C).T
-        Sf = np.hstack([S, np.array(comp).T])
         from scipy.linalg import null_space
 
+        Sf, C, _ = self.frame(P, geom)
         return Sf @ null_space(C.T @ Sf, rcond=1e-13)
+
+    def frame(self, P, geom: Geometry | None = None):
+        """(Sf, C, constraints): Sf (2n, n - 2 + k) the reparametrisation directions and the
+        compensations, before the constraints are imposed; C (2n, k) the constraint gradients
+        (area, volume, int z dS) and the constraint functionals; the slip's directions are Sf's
+        combinations c with C^T Sf c = 0 (:meth:`directions`)."""
+        g = Geometry(self.basis, P) if geom is None else geom
+        S = reparametrisation_directions(self.basis, P, g)
+        funcs = [F.area()] + ([F.volume()] if self.volume else [])
+        C = [f.gradient(g) for f in funcs]
+        comp = list(self._mass_solve(g, np.array(C).T).T)
+        if self.translation:
+            funcs.append(F.zmoment())
+            C.append(funcs[-1].gradient(g))
+            comp.append(self.ez)
+        return np.hstack([S, np.array(comp).T]), np.array(C).T, funcs
+
+    def _mass_solve(self, g, X):
+        """T (T^T M T)^-1 T^T X: the pole-regular L2 representatives of the loads X (2n, k),
+        M the mass ∫ U . V dS (the l2 damping at unit normal and tangential weights)."""
+        Ts = self.Ts
+        M = F.assemble_matrix(g, self._mass_density(g))
+        MT = Ts.T @ (Ts.T @ M).T  # T^T M T (M symmetric)
+        return Ts @ np.linalg.solve(MT, Ts.T @ X)
+
+    @staticmethod
+    def _mass_density(g):
+        d2f = np.zeros((6, 6) + g.r.shape)
+        d2f[0, 0] = d2f[3, 3] = 2.0 * np.pi * g.r * g.a
+        return d2f
+
+    def _frame_derivative(self, g, w, Sf, funcs):
+        """G (n - 2 + k, 2n): d(Sf(P)^T w)/dP at fixed w. The directions are linear in P
+        (:func:`reparametrisation_directions`: (S^T w)_j = ∫ N_j (v_r r' + v_z z') du, v the
+        spline of Pi^T w, Pi the pole projector); a compensation m_i = T (T^T M T)^-1 T^T dC_i/dP
+        gives d(m_i . w)/dP = d2C_i/dP2 u - d/dP ∫ m_i . u dS, u = T (T^T M T)^-1 T^T w (the
+        derivative of M^-1 at fixed loads); the rigid shift is constant."""
+        b = g.basis
+        n = b.n
+        v = _pole_projector(b).T @ w
+        N0 = b.N[0]
+        d2f = np.zeros((6, 6) + g.r.shape)
+        d2f[0, 1] = np.einsum("eqk,ek->eq", N0, v[:n][b.conn])
+        d2f[0, 4] = np.einsum("eqk,ek->eq", N0, v[n:][b.conn])
+        G = [F.assemble_matrix(g, d2f)[1:n - 1]]
+        u = self._mass_solve(g, w[:, None])[:, 0]
+        ns = Sf.shape[1] - (n - 2) - (1 if self.translation else 0)  # the M^-1 compensations
+        for i in range(ns):
+            m = Sf[:, n - 2 + i]
+            dot = (np.einsum("eqk,ek->eq", N0, m[:n][b.conn])
+                   * np.einsum("eqk,ek->eq", N0, u[:n][b.conn])
+                   + np.einsum("eqk,ek->eq", N0, m[n:][b.conn])
+                   * np.einsum("eqk,ek->eq", N0, u[n:][b.conn]))
+            df = np.zeros((6,) + g.r.shape)  # d/dP of ∫ dot 2 pi r |C'| du at fixed fields
+            df[0] = 2.0 * np.pi * g.a * dot
+            df[1] = 2.0 * np.pi * g.r * g.r1 / g.a * dot
+            df[4] = 2.0 * np.pi * g.r * g.z1 / g.a * dot
+            G.append((funcs[i].hessian(g) @ u - F.assemble_vector(g, df))[None])
+        if self.translation:
+            G.append(np.zeros((1, 2 * n)))
+        return np.vstack(G)
 
     def stiffness(self, P, geom=None, gradient=None, spacing=None):
         """(Sc, dE/dP, Sc^T dF/dP, K = Sc^T d2F/dP2 Sc), F = E + spacing A."""
         g = Geometry(self.basis, P) if geom is None else geom
-        w = self.spacing if spacing is None else spacing
         Sc = self.directions(P, g)
+        gE, gF, H = self._derivatives(g, gradient, spacing)
+        return Sc, gE, Sc.T @ gF, Sc.T @ H @ Sc
+
+    def _derivatives(self, g, gradient=None, spacing=None):
+        """(dE/dP, dF/dP, d2F/dP2), F = E + spacing A (``spacing`` default ``self.spacing``)."""
+        w = self.spacing if spacing is None else spacing
         gE = self.energy.gradient(g) if gradient is None else gradient
         terms = [(1.0, self.energy)] + ([(w, self.A)] if w else [])
         H = F.assemble_matrix(g, F.combined_second_jet_derivative(g, terms))
         gF = gE + (w * self.A.gradient(g) if w else 0.0)
-        return Sc, gE, Sc.T @ gF, Sc.T @ H @ Sc
+        return gE, gF, H
+
+    def _inverse(self, K):
+        """K made positive definite (eigenvalues floored, as :meth:`__call__`), inverted."""
+        lam, Q = np.linalg.eigh(0.5 * (K + K.T))
+        lam = np.maximum(np.abs(lam), self.floor * np.abs(lam).max())
+        return Q @ (Q.T / lam[:, None])
+
+    def linearisation(self, P, geom=None, gradient=None):
+        """(s, W_slip, ds/dP (2n, 2n)) at P. The slip is s = Sf c, c minimising
+        (time/2) c^T Sf^T H Sf c + dF/dP . Sf c on C^T Sf c = 0 (:meth:`frame`; H = d2F/dP2),
+        with multipliers mu. Its derivative, basis-free (the null-space basis of
+        :meth:`directions` is not a smooth function of P), with c's own first-order terms left
+        out (c = 0 where the parametrisation is slaved):
+        ds/dP = -Sc K+ (Sc^T (H + sum_i mu_i d2C_i/dP2) + N^T G) / time, G the derivative of
+        Sf(P)^T w at fixed w = dF/dP + C mu (:meth:`_frame_derivative`), K+ the floored
+        inverse (:meth:`_inverse`), Sc = Sf N."""
+        from scipy.linalg import null_space
+
+        g = Geometry(self.basis, P) if geom is None else geom
+        Sf, C, funcs = self.frame(P, g)
+        N = null_space(C.T @ Sf, rcond=1e-13)
+        Sc = Sf @ N
+        gE, gF, H = self._derivatives(g, gradient)
+        Kp = self._inverse(Sc.T @ H @ Sc)
+        c = N @ (-(Kp @ (Sc.T @ gF)) / self.time)
+        s = Sf @ c
+        # the multipliers of C^T Sf c = 0 in time Sf^T H Sf c + Sf^T gF + Sf^T C mu = 0
+        B = C.T @ Sf
+        mu = np.linalg.lstsq(B.T, -(Sf.T @ gF) - self.time * (Sf.T @ (H @ s)), rcond=None)[0]
+        w = gF + C @ mu
+        Hs = H + sum(m * f.hessian(g) for m, f in zip(mu, funcs))
+        G = self._frame_derivative(g, w, Sf, funcs)
+        J = -Sc @ (Kp @ (Sc.T @ Hs + N.T @ G)) / self.time
+        return s, -0.5 * float(gE @ s), J
 
     def convex_spacing(self, P, weights=SLAVED_CONVEX_SPACINGS) -> tuple[float, list]:
         """(the first weight in ``weights`` whose K at P is positive definite, else the last;
@@ -492,9 +581,7 @@ class SlavedSlip:
     def __call__(self, P, geom=None, gradient=None, time=None):
         """(s (2n,), W_slip) at P; ``time`` overrides the relaxation time (1: a Newton step)."""
         Sc, gE, gF, K = self.stiffness(P, geom, gradient)
-        lam, Q = np.linalg.eigh(0.5 * (K + K.T))
-        lam = np.maximum(np.abs(lam), self.floor * np.abs(lam).max())
-        s = Sc @ (-(Q @ ((Q.T @ gF) / lam)) / (self.time if time is None else time))
+        s = Sc @ (-(self._inverse(K) @ gF) / (self.time if time is None else time))
         return s, -0.5 * float(gE @ s)
 
     def residual(self, P, geom=None) -> float:
@@ -645,6 +732,28 @@ class SplineModel:
         V, _, W = Dy.flow_velocity(self.basis, P, **self.kw, geom=g, gradient=gE)
         s, W_slip = self.slip(P, g, gE)
         return V + s, W, W_slip
+
+    @property
+    def has_jacobian(self) -> bool:
+        """Whether :meth:`jacobian` applies: the slaved slip's flows. Not the material mesh
+        without it, where the KKT coefficients' derivatives it leaves out are large far from
+        equilibrium (at the 24-span starts: relative error 4.2e-3 on pear-l2, 0.91 on
+        oblate-membrane's pop-out; Radau's Newton contraction with it above 1 at steps of 0.1
+        and 1e-3 tau), nor the ALE mesh motion (:func:`mesh_velocity`): there the integrators
+        take differences."""
+        return self.slip is not None
+
+    def jacobian(self, P):
+        """d Pdot/dP (2n, 2n) for the implicit integrators, in place of 2n forward differences
+        of the velocity: the flow's with its KKT coefficients held fixed
+        (:func:`spline_ref.dynamics.flow_linearisation`) plus the slip's
+        (:meth:`SlavedSlip.linearisation`); None without the slip (:attr:`has_jacobian`)."""
+        if not self.has_jacobian:
+            return None
+        g = Geometry(self.basis, P)
+        gE = self.energy.gradient(g)
+        J = Dy.flow_linearisation(self.basis, P, **self.kw, geom=g, gradient=gE)[3]
+        return J + self.slip.linearisation(P, g, gE)[2]
 
     def project(self, P):
         return self.projection(P)
