@@ -178,6 +178,10 @@ def test_the_free_stomatocyte_pairs_the_fems_slaved_l2_flow_with_the_splines_own
     assert ("stomatocyte-l2-free", 48, 24) in cc.FULL_PAIRS
     # the pair that meets every target (measured, FULL_PAIRS' record)
     assert ("stomatocyte-l2", 128, 96) in cc.FULL_PAIRS
+    # every shipped scene has a pair above its own resolution, but the crawling
+    # stomatocyte-membrane-free (FULL_MAX_WALL)
+    paired = {p[0] for p in cc.FULL_PAIRS}
+    assert set(cc._shipped()) - paired == {"stomatocyte-membrane-free"}
     # the slaved stomatocyte-l2 keeps only the small pole stiffness in the FEM's flow
     assert cc.fem_settings("stomatocyte-l2") == {"fem_mesh": "material",
                                                  "fem_pressure": "+slaved+convex+fastpoles"}

@@ -177,9 +177,19 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: 2026-12-24 beside another run, 1445 s for the pair): tau 4.5e-6, e 7.9e-10, shapes 9.9e-7 R0
 #: (5.4e-7 aligned): every target met (SLAVED_SPLINE_SCENES, above, for the 1e-12 runs and
 #: why the FEM at 128 elements does not: its convergence past 96 is not shown)
+#: The pears at 48/48 through run_case (measured 2026-12-25 at load ~3-4, tau / e / shapes,
+#: spline / FEM wall): pear-membrane 1.0e-6 / 6.3e-10 / 3.0e-6 R0, 36 / 155 s;
+#: pear-membrane-free 1.4e-6 / 2.1e-12 / 4.3e-6, 29 / 246 s; pear-stokes 1.4e-6 / 3.9e-9 /
+#: 4.1e-6, 199 / 631 s; pear-membrane-stokes 1.4e-6 / 3.9e-9 / 4.1e-6, 178 / 660 s;
+#: pear-l2-free 4.3e-7 / 1.8e-10 / 1.1e-6, 26 / 35 s: every target met, identities per body
+#: interval 5.6e-10 to 1.2e-8. oblate-membrane 1.4e-5 / 2.5e-11 but shapes 8.6e-4 R0 at t = 0
+#: (the FEM's initial slaving moves the singular start: 7.4e-4 R0 with the centroids aligned,
+#: 6.0e-5 at 2.5 ms, 2e-8 at the end) and 1.2e-4 R0 from 5 ms on, a rigid axial shift of one
+#: curve (aligned: 1e-6 at 20 ms); 51 / 740 s.
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
-              ("pear-membrane-free", 48, 48), ("stomatocyte-l2", 48, 48),
+              ("pear-membrane-free", 48, 48), ("pear-stokes", 48, 48),
+              ("pear-membrane-stokes", 48, 48), ("stomatocyte-l2", 48, 48),
               ("stomatocyte-l2", 128, 96),
               ("stomatocyte-membrane", 48, 48), ("stomatocyte-stokes", 48, 48),
               ("stomatocyte-membrane-stokes", 48, 48), ("stomatocyte-l2-free", 48, 24))
