@@ -206,7 +206,10 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: interval 5.6e-10 to 1.2e-8. oblate-membrane 1.4e-5 / 2.5e-11 but shapes 8.6e-4 R0 at t = 0
 #: (the FEM's initial slaving moves the singular start: 7.4e-4 R0 with the centroids aligned,
 #: 6.0e-5 at 2.5 ms, 2e-8 at the end) and 1.2e-4 R0 from 5 ms on, a rigid axial shift of one
-#: curve (aligned: 1e-6 at 20 ms); 51 / 740 s.
+#: curve (aligned: 1e-6 at 20 ms); 51 / 740 s. The shift is the FEM's: its slaved start is no
+#: longer up-down symmetric (z from -0.37691 to 0.37662 R0, the spline's +-0.37613) and its
+#: centroid sits at -1.2e-4 R0 (the spline's at 4e-15); the slip keeps int z dS to first order
+#: in each of the initial slaving's Newton steps only, and the flow keeps it from there.
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
               ("pear-membrane-free", 48, 48), ("pear-stokes", 48, 48),
