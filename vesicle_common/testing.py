@@ -37,6 +37,30 @@ def mode_scene(diss: str, until: float, every: float, amp: float, n: int,
                              amp=amp, n=n, mesh="" if mesh is None else f'mesh = "{mesh}"\n')
 
 
+def central_differences(fun, y, step: float = 1e-6):
+    """(m, n) Jacobian of ``fun`` (n,) -> (m,) at y by central differences, the step
+    ``step`` max(1, |y_j|) in coordinate j: the reference the model Jacobians are tested
+    against."""
+    import numpy as np
+
+    y = np.asarray(y, dtype=float)
+    J = np.empty((np.asarray(fun(y)).size, y.size))
+    for j in range(y.size):
+        d = step * max(1.0, abs(y[j]))
+        yp, ym = y.copy(), y.copy()
+        yp[j] += d
+        ym[j] -= d
+        J[:, j] = (fun(yp) - fun(ym)) / (2 * d)
+    return J
+
+
+def relative_difference(A, B) -> float:
+    """|A - B| / |B| (Frobenius)."""
+    import numpy as np
+
+    return float(np.linalg.norm(A - B) / np.linalg.norm(B))
+
+
 class EllipseToy:
     """The geometry of the driver tests' toy models: y = (A, B, ...), the meridian of the
     ellipse r = A sin(theta), z = -B cos(theta), at rest at A = B = 1. Subclasses give

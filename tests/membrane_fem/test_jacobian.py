@@ -13,7 +13,9 @@ from membrane_fem.relaxation import (SLAVED_FLOW_POLE_STIFFNESS, FemModel, Slave
 from vesicle_common import driver
 from vesicle_common.integrators import Radau, solve
 from vesicle_common.scenes import loads
+from vesicle_common.testing import central_differences as _central
 from vesicle_common.testing import mode_scene
+from vesicle_common.testing import relative_difference as _rel
 
 
 def _curve_and_shape(elements=10):
@@ -29,21 +31,6 @@ def _curve_and_shape(elements=10):
             0.9 * np.sin(th) * dth
 
     return curve, curve.interpolate(shape)
-
-
-def _central(fun, y, step=1e-6):
-    J = np.empty((fun(y).size, y.size))
-    for j in range(y.size):
-        d = step * max(1.0, abs(y[j]))
-        yp, ym = y.copy(), y.copy()
-        yp[j] += d
-        ym[j] -= d
-        J[:, j] = (fun(yp) - fun(ym)) / (2 * d)
-    return J
-
-
-def _rel(A, B):
-    return float(np.linalg.norm(A - B) / np.linalg.norm(B))
 
 
 @pytest.mark.parametrize("dissipation, volume, pressure", [

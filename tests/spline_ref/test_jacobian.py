@@ -12,43 +12,13 @@ from spline_ref import relaxation as R
 from spline_ref.basis import SplineBasis
 from vesicle_common import driver
 from vesicle_common import scenes as Sc
+from vesicle_common.testing import central_differences as _central
+from vesicle_common.testing import mode_scene
+from vesicle_common.testing import relative_difference as _rel
 
-MODE = """
-name = "mode-jacobian"
-[initial]
-shape = "mode"
-l = 2
-amplitude = 0.1
-[physics]
-dissipation = ["{diss}"]
-constrain_volume = false
-c0 = 0.0
-[discretization]
-elements = 12
-degree = 5
-[integrator]
-method = "radau"
-rtol = 1e-8
-atol = 1e-11
-until = {until}
-[output]
-every = {every}
-"""
-
-
-def _central(fun, y, step=1e-6):
-    J = np.empty((fun(y).size, y.size))
-    for j in range(y.size):
-        d = step * max(1.0, abs(y[j]))
-        yp, ym = y.copy(), y.copy()
-        yp[j] += d
-        ym[j] -= d
-        J[:, j] = (fun(yp) - fun(ym)) / (2 * d)
-    return J
-
-
-def _rel(A, B):
-    return float(np.linalg.norm(A - B) / np.linalg.norm(B))
+def _mode(diss, until, every):
+    """Sphere + 0.1 P_2, 12 spans, volume free."""
+    return mode_scene(diss, until, every, 0.1, 12, name="mode-jacobian")
 
 
 def _spheroid(basis, amplitude):
@@ -109,10 +79,10 @@ def test_constraint_curvature_counts_every_column():
 @pytest.mark.parametrize("diss", ["membrane", "l2"])
 def test_the_slip_linearisation_is_exact_where_the_slip_is_slaved(diss):
     """Sphere + 0.1 P_2, 12 spans, slaved (5 Newton steps, |Sc^T dF/dP| 1.9e-7): the slip's
-    own first-order terms vanish with its amplitude. Measured: the slip's Jacobian 1.4e-8 /
-    1.1e-8 from central differences; the model's whole one 1.3e-3 / 5.8e-3 (the flow's
+    own first-order terms vanish with its amplitude. Measured: the slip's Jacobian 9.4e-9 /
+    9.5e-9 from central differences; the model's whole one 1.8e-3 / 1.0e-2 (the flow's
     first-order terms at this amplitude)."""
-    m = R.SplineModel(Sc.loads(MODE.format(diss=diss, until=0.01, every=1e-3)), slip=True)
+    m = R.SplineModel(Sc.loads(_mode(diss, 0.01, 1e-3)), slip=True)
     y = m.y0
     assert m.has_jacobian
     s, W_slip, Js = m.slip.linearisation(y)
@@ -139,9 +109,9 @@ def test_without_the_slip_the_integrators_take_differences(tmp_path):
     """The material mesh without the slip (first-order terms large at the starts: 1.08 on
     oblate-membrane's) and the ALE mesh have no model Jacobian; a slaved run records
     "model", and the differences give the same run."""
-    txt = MODE.format(diss="membrane", until=0.02, every=5e-3)
+    txt = _mode("membrane", 0.02, 5e-3)
     for mesh in ("material", "adaptive"):
-        m = R.SplineModel(Sc.loads(txt.replace("degree = 5", f'degree = 5\nmesh = "{mesh}"')))
+        m = R.SplineModel(Sc.loads(mode_scene("membrane", 0.02, 5e-3, 0.1, 12, mesh=mesh)))
         assert not m.has_jacobian and m.jacobian(m.y0) is None
     a = R.run(Sc.loads(txt), out=False, quiet=True, slip=True)
     with driver.options(jacobian="differences"):
