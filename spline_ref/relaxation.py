@@ -736,11 +736,11 @@ class SplineModel:
     @property
     def has_jacobian(self) -> bool:
         """Whether :meth:`jacobian` applies: the slaved slip's flows. Not the material mesh
-        without it, where the KKT coefficients' derivatives it leaves out are large far from
-        equilibrium (at the 24-span starts: relative error 4.2e-3 on pear-l2, 0.91 on
-        oblate-membrane's pop-out; Radau's Newton contraction with it above 1 at steps of 0.1
-        and 1e-3 tau), nor the ALE mesh motion (:func:`mesh_velocity`): there the integrators
-        take differences."""
+        without it, where the terms of first order in the velocity that it leaves out are
+        large far from equilibrium (at the 24-span starts: relative error 2.3e-4 on pear-l2,
+        1.08 on oblate-membrane's pop-out; Radau's Newton contraction with it 1.8 at steps of
+        0.1 tau and 1.9e3 at 1e-3 tau), nor the ALE mesh motion (:func:`mesh_velocity`):
+        there the integrators take differences."""
         return self.slip is not None
 
     def jacobian(self, P):
