@@ -63,6 +63,27 @@ def test_the_flow_linearisation_leaves_out_terms_of_first_order_in_the_velocity(
     assert 1.8 < errs[0] / errs[1] < 2.3
 
 
+@pytest.mark.parametrize("dissipation, volume, coarsen", [
+    (("l2",), True, 1), (("membrane",), False, 1), (("membrane",), True, 2),
+    (("stokes",), True, 1)])
+def test_constraint_curvature_is_the_derivative_of_the_constraint_columns(dissipation, volume,
+                                                                          coarsen):
+    """d(L lambda)/dP at fixed lambda against central differences of L(P) lambda, on an
+    up-down asymmetric curve (so that the translation column's multiplier matters) with
+    random multipliers. Measured: 1.6e-10 to 2.1e-10."""
+    from spline_ref.geometry import Geometry
+
+    b = SplineBasis(10, 5)
+    P = _spheroid(b, 0.1)
+    P[b.n:] += 0.05 * np.sin(np.linspace(0.0, np.pi, b.n)) ** 2  # up-down asymmetric
+    kw = dict(volume=volume, coarsen=coarsen)
+    m = Dy.flow_constraints(Geometry(b, P), dissipation, **kw).shape[1]
+    lam = np.random.default_rng(1).normal(size=m)
+    M = Dy.constraint_curvature(Geometry(b, P), lam, dissipation, **kw)
+    ref = _central(lambda x: Dy.flow_constraints(Geometry(b, x), dissipation, **kw) @ lam, P)
+    assert _rel(M, ref) < 1e-7
+
+
 def test_constraint_curvature_counts_every_column():
     b = SplineBasis(8, 5)
     P = _spheroid(b, 0.1)
