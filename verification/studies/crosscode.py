@@ -182,9 +182,9 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: fitted tau_E in s): the spline converges, stomatocyte-membrane 0.02456256 / 0.02450831 /
 #: 0.02450759 at 64 / 96 / 128 spans (74 s at 128), stomatocyte-stokes 0.05569679 /
 #: 0.05566996 / 0.05566961 (592 s at 128), stomatocyte-membrane-stokes 0.0810509 (48) /
-#: 0.0789315 / 0.0789306 (96 / 128, 339 s at 128); its energy's decay rate per output interval tends to the end state's
-#: 2 gamma_1 (2.049 / tau). The FEM (P2/2+slaved+convex) fits 0.02458198 / 0.02457597 at 64 /
-#: 96 elements (2.8e-3 above the spline's 128, 96's run stopped at t = 0.67 s) and stokes
+#: 0.0789971 / 0.0789315 / 0.0789306 (64 / 96 / 128, 339 s at 128); its energy's decay
+#: rate per output interval tends to the end state's 2 gamma_1 (2.049 / tau). The FEM
+#: (P2/2+slaved+convex) fits 0.02458198 / 0.02457597 at 64 / 96 elements (2.8e-3 above the spline's 128, 96's run stopped at t = 0.67 s) and stokes
 #: 0.05543726 at 64 (4.2e-3 below, through run_case with 64 spans: e 4.8e-8, shapes 1.8e-4
 #: R0). Why the membrane one misses: the FEM's slaved flow does not come to rest. At its end
 #: state (64 elements, spacing weight 10) W = 1.894e-8 = -W_slip: the physical flow and the
