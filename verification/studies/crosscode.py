@@ -177,27 +177,27 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: 2026-12-24 beside another run, 1445 s for the pair): tau 4.5e-6, e 7.9e-10, shapes 9.9e-7 R0
 #: (5.4e-7 aligned): every target met (SLAVED_SPLINE_SCENES, above, for the 1e-12 runs and
 #: why the FEM at 128 elements does not: its convergence past 96 is not shown)
-#: The stomatocytes under local inextensibility, each solver alone (2026-12-25, the spline
-#: with its model Jacobian; energy_tol 1e-12 for membrane, the scenes' 1e-8 for the others;
-#: fitted tau_E in s): the spline converges, stomatocyte-membrane 0.02456256 / 0.02450831 /
-#: 0.02450759 at 64 / 96 / 128 spans (74 s at 128), stomatocyte-stokes 0.05569679 /
-#: 0.05566996 / 0.05566961 (592 s at 128), stomatocyte-membrane-stokes 0.0810509 (48) /
-#: 0.0789971 / 0.0789315 / 0.0789306 (64 / 96 / 128, 339 s at 128); its energy's decay
-#: rate per output interval tends to the end state's 2 gamma_1 (2.049 / tau). The FEM
-#: (P2/2+slaved+convex) fits 0.02458198 / 0.02457597 at 64 / 96 elements (2.8e-3 above the spline's 128, 96's run stopped at t = 0.67 s) and stokes
-#: 0.05543726 at 64 (4.2e-3 below, through run_case with 64 spans: e 4.8e-8, shapes 1.8e-4
-#: R0). Why the membrane one misses: the FEM's slaved flow does not come to rest. At its end
-#: state (64 elements, spacing weight 10) W = 1.894e-8 = -W_slip: the physical flow and the
-#: slip circulate (V = -s), so E is not stationary there and e - e_inf keeps a term linear in
-#: the shape mode, which decays at gamma_1 instead of 2 gamma_1: the FEM's per-interval rate
-#: falls from 2.04 at e - e_inf ~ 1e-7 to 1.6 (64) and 1.0 (96, weight 100) below 1e-10, and
-#: the fit window's last points (excess 7e-9) sit 2.5 % high. The spline's slip (weight 0.01)
-#: ends with W = 6e-12. The linearisation at the FEM's end state has no mode slower than the
-#: shape mode (gamma 1.025, then 2.99 / tau), and the fast pole stiffness ("+fastpoles")
-#: leaves the tail as it is (64 elements: rates 2.030 / 2.000 / 1.931 at 0.35 / 0.40 /
-#: 0.45 s against 2.030 / 2.000 / 1.925 without), and the spacing weight 1 in place of the
-#: convex one does not run (64 elements: steps 3e-6 tau at t = 1.1 tau; its Hessian is
-#: indefinite at the start).
+#: The stomatocytes under local inextensibility, each solver alone (2026-12-25, the spline with its
+#: model Jacobian; energy_tol 1e-12 for membrane, the scenes' 1e-8 for the others; fitted tau_E in
+#: s): the spline converges, stomatocyte-membrane 0.02456256 / 0.02450831 / 0.02450759 at 64 / 96 /
+#: 128 spans (74 s at 128), stomatocyte-stokes 0.05569679 / 0.05566996 / 0.05566961 (592 s at 128),
+#: stomatocyte-membrane-stokes 0.0810509 (48) / 0.0789971 / 0.0789315 / 0.0789306 (64 / 96 / 128,
+#: 339 s at 128); its energy's decay rate per output interval tends to the end state's 2 gamma_1
+#: (2.049 / tau). The FEM (P2/2+slaved+convex) fits 0.02458198 / 0.02457597 at 64 / 96 elements
+#: (2.8e-3 above the spline's 128, 96's run stopped at t = 0.67 s) and stokes 0.05543726 at 64
+#: (4.2e-3 below, through run_case with 64 spans: e 4.8e-8, shapes 1.8e-4 R0). Why the membrane one
+#: misses: the FEM's slaved flow does not come to rest. At its end state (64 elements, spacing
+#: weight 10) W = 1.894e-8 = -W_slip: the physical flow and the slip circulate (V = -s), so E is not
+#: stationary there and e - e_inf keeps a term linear in the shape mode, which decays at gamma_1
+#: instead of 2 gamma_1: the FEM's per-interval rate falls from 2.04 at e - e_inf ~ 1e-7 to 1.6 (64)
+#: and 1.0 (96, weight 100) below 1e-10, and the fit window's last points (excess 7e-9) sit 2.5 %
+#: high. The spline's slip (weight 0.01) ends with W = 6e-12. The linearisation at the FEM's end
+#: state has no mode slower than the shape mode (gamma 1.025, then 2.99 / tau), and the fast pole
+#: stiffness ("+fastpoles") leaves the tail as it is (64 elements: rates 2.030 / 2.000 / 1.931 at
+#: 0.35 / 0.40 / 0.45 s against 2.030 / 2.000 / 1.925 without), and the spacing weight 1 in place of
+#: the convex one does not run (64 elements: steps 3e-6 tau at t = 1.1 tau; its Hessian is
+#: indefinite at the start, and at the end state too below weight 10: smallest eigenvalues -0.16,
+#: -5.7e-2, -6e-6 at 0.01, 0.1, 1).
 #: The pears at 48/48 through run_case (measured 2026-12-25 at load ~3-4, tau / e / shapes,
 #: spline / FEM wall): pear-membrane 1.0e-6 / 6.3e-10 / 3.0e-6 R0, 36 / 155 s;
 #: pear-membrane-free 1.4e-6 / 2.1e-12 / 4.3e-6, 29 / 246 s; pear-stokes 1.4e-6 / 3.9e-9 /
