@@ -117,7 +117,7 @@ def test_the_slip_linearisation_is_exact_where_the_slip_is_slaved(diss):
 def test_the_quenched_stomatocyte_start():
     """stomatocyte-membrane at 24 spans, slaved at its quenched start (far from rest, the
     slip share there 0.29): the model's Jacobian against central differences. Measured:
-    1.9e-2 relative (3.8e-7 at 48 spans)."""
+    1.3e-2 relative (3.8e-7 at 48 spans)."""
     sc = Sc.load("stomatocyte-membrane")
     sc = dataclasses.replace(sc, discretization=dataclasses.replace(sc.discretization,
                                                                     elements=24))
