@@ -185,7 +185,9 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: 339 s at 128); its energy's decay rate per output interval tends to the end state's 2 gamma_1
 #: (2.049 / tau). The FEM (P2/2+slaved+convex) fits 0.02458198 / 0.02457597 at 64 / 96 elements
 #: (2.8e-3 above the spline's 128, 96's run stopped at t = 0.67 s) and stokes 0.05543726 at 64
-#: (4.2e-3 below, through run_case with 64 spans: e 4.8e-8, shapes 1.8e-4 R0). Why the membrane one
+#: (4.2e-3 below, through run_case with 64 spans: e 4.8e-8, shapes 1.8e-4 R0) and
+#: membrane-stokes 0.07901662 at 64 (1.1e-3 above the spline's 128; through run_case with 64
+#: spans, 234 / 896 s: tau 2.5e-4, e 3.6e-8, shapes 3.7e-6 R0). Why the membrane one
 #: misses: the FEM's slaved flow does not come to rest. At its end state (64 elements, spacing
 #: weight 10) W = 1.894e-8 = -W_slip: the physical flow and the slip circulate (V = -s), so E is not
 #: stationary there and e - e_inf keeps a term linear in the shape mode, which decays at gamma_1
