@@ -532,8 +532,8 @@ def constraint_curvature(geom: Geometry, lam, dissipation=("l2",), volume: bool 
     quantities. The pole rows are constant; a local inextensibility column is the gradient of
     the local area ∫ q_I dS (:func:`local_areas`), so together they give the Hessian of
     ∫ sigma dS with sigma = sum_I lambda_I q_I; the global area and the volume give their
-    Hessians; the translation column ∫ zdot 2 pi r |C'| du (:func:`translation_rate`) its
-    derivative in r and |C'|."""
+    Hessians; the translation column ∫ zdot 2 pi r |C'| du (:func:`translation_rate`) the
+    area density's jet derivative on the z rows."""
     basis = geom.basis
     names, stokes = _split_stokes(dissipation)
     lam = np.asarray(lam, dtype=float)
@@ -545,11 +545,9 @@ def constraint_curvature(geom: Geometry, lam, dissipation=("l2",), volume: bool 
         sigma = np.einsum("eqk,ek->eq", space.fine.N[0], q[space.fine.conn])
         out += F.assemble_matrix(geom, F.area().second_jet_derivative(geom) * sigma)
         k += space.n
-        if not stokes:
+        if not stokes:  # the z rows of the area density's jet derivative
             d2f = np.zeros((6, 6) + geom.r.shape)
-            d2f[3, 0] = TWO_PI * geom.a
-            d2f[3, 1] = TWO_PI * geom.r * geom.r1 / geom.a
-            d2f[3, 4] = TWO_PI * geom.r * geom.z1 / geom.a
+            d2f[3] = F.area().pointwise(geom)[1]
             out += lam[k] * F.assemble_matrix(geom, d2f)
             k += 1
     else:

@@ -411,6 +411,13 @@ def reparametrisation_directions(basis: SplineBasis, P, geom: Geometry | None = 
 _PROJECTORS: dict = {}
 
 
+def _combinations(Sf, C) -> np.ndarray:
+    """Orthonormal N with C^T Sf N = 0: the slip's directions Sc = Sf N (SlavedSlip)."""
+    from scipy.linalg import null_space
+
+    return null_space(C.T @ Sf, rcond=1e-13)
+
+
 def _pole_projector(basis: SplineBasis) -> np.ndarray:
     """(2n, 2n) T (T^T M T)^-1 T^T, M = ∫ N_i N_k du on both coordinates, T the pole map
     without the translation pin: load vector -> L2 projection (once per basis; M does not
@@ -455,10 +462,8 @@ class SlavedSlip:
     def directions(self, P, geom: Geometry | None = None) -> np.ndarray:
         """(2n, k) Sc at P: directions with dS/dP . s = 0 (dV/dP . s = 0, d(int z dS)/dP . s
         = 0) exactly."""
-        from scipy.linalg import null_space
-
         Sf, C, _ = self.frame(P, geom)
-        return Sf @ null_space(C.T @ Sf, rcond=1e-13)
+        return Sf @ _combinations(Sf, C)
 
     def frame(self, P, geom: Geometry | None = None):
         """(Sf, C, constraints): Sf (2n, n - 2 + k) the reparametrisation directions and the
@@ -490,33 +495,30 @@ class SlavedSlip:
         d2f[0, 0] = d2f[3, 3] = 2.0 * np.pi * g.r * g.a
         return d2f
 
-    def _frame_derivative(self, g, w, Sf, funcs):
-        """G (n - 2 + k, 2n): d(Sf(P)^T w)/dP at fixed w. The directions are linear in P
+    def _frame_derivative(self, g, w, Sf, hessians):
+        """G (n - 2 + k, 2n): d(Sf(P)^T w)/dP at fixed w; ``hessians`` those of the compensated
+        constraints (area, volume). The directions are linear in P
         (:func:`reparametrisation_directions`: (S^T w)_j = ∫ N_j (v_r r' + v_z z') du, v the
         spline of Pi^T w, Pi the pole projector); a compensation m_i = T (T^T M T)^-1 T^T dC_i/dP
         gives d(m_i . w)/dP = d2C_i/dP2 u - d/dP ∫ m_i . u dS, u = T (T^T M T)^-1 T^T w (the
-        derivative of M^-1 at fixed loads); the rigid shift is constant."""
+        derivative of M^-1 at fixed loads; the area density's jet derivative weighted by
+        m_i . u); the rigid shift is constant."""
         b = g.basis
         n = b.n
-        v = _pole_projector(b).T @ w
-        N0 = b.N[0]
+
+        def fields(x):  # (r, z) of the spline with coefficients x at the quadrature points
+            return (np.einsum("eqk,ek->eq", b.N[0], x[:n][b.conn]),
+                    np.einsum("eqk,ek->eq", b.N[0], x[n:][b.conn]))
+
         d2f = np.zeros((6, 6) + g.r.shape)
-        d2f[0, 1] = np.einsum("eqk,ek->eq", N0, v[:n][b.conn])
-        d2f[0, 4] = np.einsum("eqk,ek->eq", N0, v[n:][b.conn])
+        d2f[0, 1], d2f[0, 4] = fields(_pole_projector(b).T @ w)
         G = [F.assemble_matrix(g, d2f)[1:n - 1]]
         u = self._mass_solve(g, w[:, None])[:, 0]
-        ns = Sf.shape[1] - (n - 2) - (1 if self.translation else 0)  # the M^-1 compensations
-        for i in range(ns):
-            m = Sf[:, n - 2 + i]
-            dot = (np.einsum("eqk,ek->eq", N0, m[:n][b.conn])
-                   * np.einsum("eqk,ek->eq", N0, u[:n][b.conn])
-                   + np.einsum("eqk,ek->eq", N0, m[n:][b.conn])
-                   * np.einsum("eqk,ek->eq", N0, u[n:][b.conn]))
-            df = np.zeros((6,) + g.r.shape)  # d/dP of ∫ dot 2 pi r |C'| du at fixed fields
-            df[0] = 2.0 * np.pi * g.a * dot
-            df[1] = 2.0 * np.pi * g.r * g.r1 / g.a * dot
-            df[4] = 2.0 * np.pi * g.r * g.z1 / g.a * dot
-            G.append((funcs[i].hessian(g) @ u - F.assemble_vector(g, df))[None])
+        ur, uz = fields(u)
+        darea = F.area().pointwise(g)[1]
+        for i, Hc in enumerate(hessians):
+            mr, mz = fields(Sf[:, n - 2 + i])
+            G.append((Hc @ u - F.assemble_vector(g, darea * (mr * ur + mz * uz)))[None])
         if self.translation:
             G.append(np.zeros((1, 2 * n)))
         return np.vstack(G)
@@ -552,11 +554,9 @@ class SlavedSlip:
         ds/dP = -Sc K+ (Sc^T (H + sum_i mu_i d2C_i/dP2) + N^T G) / time, G the derivative of
         Sf(P)^T w at fixed w = dF/dP + C mu (:meth:`_frame_derivative`), K+ the floored
         inverse (:meth:`_inverse`), Sc = Sf N."""
-        from scipy.linalg import null_space
-
         g = Geometry(self.basis, P) if geom is None else geom
         Sf, C, funcs = self.frame(P, g)
-        N = null_space(C.T @ Sf, rcond=1e-13)
+        N = _combinations(Sf, C)
         Sc = Sf @ N
         gE, gF, H = self._derivatives(g, gradient)
         Kp = self._inverse(Sc.T @ H @ Sc)
@@ -566,8 +566,10 @@ class SlavedSlip:
         B = C.T @ Sf
         mu = np.linalg.lstsq(B.T, -(Sf.T @ gF) - self.time * (Sf.T @ (H @ s)), rcond=None)[0]
         w = gF + C @ mu
-        Hs = H + sum(m * f.hessian(g) for m, f in zip(mu, funcs))
-        G = self._frame_derivative(g, w, Sf, funcs)
+        Hc = [f.hessian(g) for f in funcs]
+        Hs = H + sum(m * h for m, h in zip(mu, Hc))
+        # the rigid shift, last when the centroid is kept, is constant: no Hessian for it
+        G = self._frame_derivative(g, w, Sf, Hc[:len(Hc) - int(self.translation)])
         J = -Sc @ (Kp @ (Sc.T @ Hs + N.T @ G)) / self.time
         return s, -0.5 * float(gE @ s), J
 
