@@ -115,7 +115,17 @@ E + P_s along Sc (its Hessian there, made positive definite). Derivation notes, 
   0.25 to 1.0e3). ``pressure = "P2+slaved+convex"`` raises the spacing weight by decades until
   K at the initial state is positive definite (:data:`SLAVED_CONVEX_SPACINGS`; 10 there: W
   0.253, e changed by 2.3e-7); the pears keep weight 1. Measured with it at 24/24 against the
-  spline: verification.studies.crosscode.fem_settings;
+  spline: verification.studies.crosscode.fem_settings. That negative direction was K's, not
+  F's: K was the Hessian along straight lines, Sc^T H Sc, which misses the curvature of the
+  reparametrisations (a direction's second-order part, S(v) b, against the unbalanced normal
+  force) and of the constraints. Since 2026-12-25 K is the Hessian along the constrained
+  reparametrisations (:meth:`SlavedSlip._curvature`; the former with the option "+straight"):
+  the quenched stomatocyte's smallest eigenvalue at weight 1 is +1.4e-3 (24 elements), so
+  "+convex" keeps weight 1, and the initial slaving converges in 4 Newton steps without a pole
+  stiffness. A weight below 1 is definite too (0.1 at 24 elements, 0.01 at 64) but lets the
+  discrete energy's own preference move the nodes: at 24 elements and weight 0.1 the slaving
+  moved the DOFs by 0.044 and raised W 72-fold, and the slaved L2 flow (stomatocyte-l2) had
+  a growing tangential mode (376 / tau), so :data:`SLAVED_CONVEX_SPACINGS` starts at 1;
 * a non-finite flow (a Newton iterate's overflow in the KKT solve) is raised as
   FloatingPointError so the implicit step is retried (stomatocyte-membrane at 48 elements ended
   at t = 0.0747 s on a NaN in Radau's stage solve without it);
@@ -442,7 +452,14 @@ SLAVED_FLOOR = 1e-12
 #: fraction of the largest diagonal entry of K, along the pole slope DOFs: a metric term only,
 #: it does not move the slip's fixed point. Measured at 48 elements: the initial slaving
 #: converges in 3 steps and moves the shape by 4.7e-6 R0 (the same at 1e-4). The flow's slip
-#: keeps it too, unless the option "+fastpoles" gives it :data:`SLAVED_FLOW_POLE_STIFFNESS`
+#: keeps it too, unless the option "+fastpoles" gives it :data:`SLAVED_FLOW_POLE_STIFFNESS`.
+#: All of this is the straight-line Hessian's ("+straight"). Along the constrained
+#: reparametrisations (the default since 2026-12-25, :meth:`SlavedSlip._curvature`) the pole
+#: slope directions are definite and the initial slaving takes no pole stiffness: it converges
+#: in 4 Newton steps on stomatocyte-membrane at 24 elements (the slip's velocity 7e-8 left,
+#: against 5.4e-3 after 30 steps with this stiffness) and in 3 at 64. The flow's slip keeps
+#: this one: without any (64 elements, P2+slaved+convex) the steps fell to 5e-4 tau, 1180
+#: steps to t = 0.92 tau against 666 for the whole run with it
 SLAVED_POLE_STIFFNESS = 1e-6
 #: the pole stiffness of the flow's slip with the option "+fastpoles" (pressure
 #: "+slaved+convex+fastpoles"; without it the flow keeps SLAVED_POLE_STIFFNESS). A metric
@@ -486,6 +503,10 @@ SLAVED_INITIAL_ITERATIONS = 30
 SLAVED_CONVEX_SPACINGS = (1.0, 10.0, 100.0, 1000.0)
 #: the suffix after SLAVED_SUFFIX that chooses the spacing weight so (pressure "P2+slaved+convex")
 SLAVED_CONVEX = "+convex"
+#: the option after SLAVED_SUFFIX that gives the slip the Hessian of F along straight lines
+#: (``SlavedSlip(curvature=False)``, the slip before 2026-12-25, with SLAVED_POLE_STIFFNESS)
+#: instead of along the constrained reparametrisations
+SLAVED_STRAIGHT = "+straight"
 
 
 def node_second_derivatives(curve) -> np.ndarray:
@@ -553,6 +574,11 @@ def reparametrisation_derivatives(curve, w, c, D2=None) -> tuple[np.ndarray, np.
     return Aw, Bc
 
 
+def _null_combinations(Sf, C) -> np.ndarray:
+    """Orthonormal N with C^T Sf N = 0: the slip's directions Sc = Sf N (SlavedSlip)."""
+    return sla.null_space(C.T @ Sf, rcond=1e-13)
+
+
 class SlavedSlip:
     """The parametrisation's slip of pressure = "P2+slaved": the DOF velocity is U = V + s, V
     the physical (P2) velocity, s a fast relaxation of the parametrisation toward where the
@@ -562,9 +588,12 @@ class SlavedSlip:
     directions`) plus small compensations (the L2 representatives M^-1 dS/dx, M^-1 dV/dx and,
     with the translation constraint, a rigid z shift) combined so that dS/dx . s = 0 (and
     dV/dx . s = 0, d(int z dS)/dx . s = 0) exactly; a minimises (time/2) a^T K a +
-    dF/dx . Sc a, F = E + ``spacing`` P_s, K the Hessian of F on Sc with a stiffness along the
-    pole slope DOFs (:data:`SLAVED_POLE_STIFFNESS`; ``flow_pole_stiffness`` in the flow, default
-    the same, :data:`SLAVED_FLOW_POLE_STIFFNESS` with "+fastpoles"), made positive definite
+    dF/dx . Sc a, F = E + ``spacing`` P_s, K the Hessian of F along the constrained
+    reparametrisations (``curvature``, :meth:`_curvature`; along straight lines, Sc^T H Sc,
+    with ``curvature = False``) with a stiffness along the pole slope DOFs (``pole_stiffness``
+    in the initial slaving: none with ``curvature``, :data:`SLAVED_POLE_STIFFNESS` without;
+    ``flow_pole_stiffness`` in the flow, default :data:`SLAVED_POLE_STIFFNESS`,
+    :data:`SLAVED_FLOW_POLE_STIFFNESS` with "+fastpoles"), made positive definite
     (:data:`SLAVED_FLOOR`):
     a Newton step per ``time`` (reduced). Then dE/dt = -2 W - 2 W_slip with W_slip =
     -(1/2) dE/dx . s (:meth:`FemModel.observe`; the driver integrates it, :meth:`FemModel.
@@ -577,14 +606,20 @@ class SlavedSlip:
 
     def __init__(self, op, volume: bool, time: float | None = None,
                  spacing: float | None = None, floor: float | None = None,
-                 pole_stiffness: float | None = None, flow_pole_stiffness: float | None = None):
+                 pole_stiffness: float | None = None, flow_pole_stiffness: float | None = None,
+                 curvature: bool = True):
         self.op, self.curve, self.volume = op, op.curve, volume
+        #: K along the constrained reparametrisations (True, :meth:`_curvature`) or along the
+        #: straight directions (False: the Hessian of F alone, as before 2026-12-25)
+        self.curvature = curvature
         self.time = SLAVED_TIME if time is None else time
         self.spacing = SLAVED_SPACING if spacing is None else spacing
         self.floor = SLAVED_FLOOR if floor is None else floor
         # the initial slaving's (slave) and the flow's (__call__) pole stiffness
-        self.pole_stiffness = SLAVED_POLE_STIFFNESS if pole_stiffness is None else pole_stiffness
-        self.flow_pole_stiffness = (self.pole_stiffness if flow_pole_stiffness is None
+        if pole_stiffness is None:  # the curvature term makes K definite along them itself
+            pole_stiffness = 0.0 if curvature else SLAVED_POLE_STIFFNESS
+        self.pole_stiffness = pole_stiffness
+        self.flow_pole_stiffness = (SLAVED_POLE_STIFFNESS if flow_pole_stiffness is None
                                     else flow_pole_stiffness)
         free = {int(d): i for i, d in enumerate(self.curve.free)}
         self._pole_rows = [free[int(self.curve.r_slope[0])], free[int(self.curve.r_slope[-1])]]
@@ -595,8 +630,7 @@ class SlavedSlip:
     def directions(self, x, q=None, G=None):
         """(Sc (nfree, 2N), constraint gradients (nfree, k))."""
         Sf, C = self.frame(x, q, G)
-        N = sla.null_space(C.T @ Sf, rcond=1e-13)
-        return Sf @ N, C
+        return Sf @ _null_combinations(Sf, C), C
 
     def frame(self, x, q=None, G=None):
         """(Sf (nfree, 2N + k), C (nfree, k)): the reparametrisation directions and the
@@ -641,13 +675,65 @@ class SlavedSlip:
             H = H + spacing * (Hs - 2.0 * np.outer(gL, gL))
         return gE[fr], g[fr], H[np.ix_(fr, fr)]
 
+    def _constraint_hessians(self, q) -> list:
+        """The Hessians (nfree, nfree) of the constraints of :meth:`frame` (area, volume if
+        constrained, int z dS with the translation constraint), in C's column order."""
+        from membrane_fem.functionals import Jet2
+
+        fr, tab = self.curve.free, self.op.tab
+        J2 = Jet2.variables(q)
+        dens = [fn.area_density] + ([fn.volume_density] if self.volume else [])
+        if self.op.flow.translation:
+            dens.append(fn.zmoment_density)
+        return [tab.matrix(d(J2).h)[np.ix_(fr, fr)] for d in dens]
+
+    def _curvature(self, x, Sf, C, g, HC, parts: bool = False):
+        """(p, p), in the frame's coordinates: what the second-order path adds to Sf^T H Sf,
+        so that K = N^T (Sf^T H Sf + this) N is the Hessian of F along the constrained
+        reparametrisations rather than along straight lines (H, g F's Hessian and gradient on
+        the free DOFs, HC the constraints' Hessians).
+
+        A slip direction v = Sf b is the first-order part of a path x + eps v + eps^2 w / 2
+        that reparametrises (w_rep = S(S(x) b_r) b_r, S linear in x: the composition of the
+        discrete reparametrisation with itself) and keeps the constraints to second order (w =
+        w_rep + R beta, R the compensations, C^T w = -v^T Hess C v). Then d2F/deps2 = v^T (H -
+        sum_k mu_k Hess C_k) v + g_L . w_rep, mu = (R^T C)^-1 R^T g, g_L = g - C mu (the
+        compensations' own derivative is left out; they carry little of a slip direction).
+        Along exact reparametrisations the continuum E is constant, so its part of this Hessian
+        is a discretisation error and F's is about the spacing functional's; the straight-line
+        Hessian Sc^T H Sc misses -g_L . w_rep, which is of the order of the (unbalanced) normal
+        force: at the quenched stomatocyte-membrane start (24 elements) its smallest eigenvalue
+        is -22.6 without the spacing functional and -22.0 with weight 0.01, against -1.1e-3 and
+        +3.3e-4 with this term (64 elements: -10.1, -9.7 against -8.3e-5, +4.3e-6; the relaxed
+        end state -0.24, -0.16 against -9.0e-5, +2.7e-6). With ``parts`` returns (that, mu,
+        g_L on the free DOFs)."""
+        fr = self.curve.free
+        k = C.shape[1]
+        ns = Sf.shape[1] - k
+        R = Sf[:, ns:]
+        mu = np.linalg.solve(R.T @ C, R.T @ g)
+        gL = np.zeros(self.curve.ndof)
+        gL[fr] = g - C @ mu
+        Aw, _ = reparametrisation_derivatives(self.curve, gL, np.zeros(ns), self.D2)
+        G = np.zeros((Sf.shape[1],) * 2)
+        G[:ns] = Aw[:, fr] @ Sf
+        Hmu = sum(m * h for m, h in zip(mu, HC))
+        Kc = 0.5 * (G + G.T) - Sf.T @ (Hmu @ Sf)
+        return (Kc, mu, gL[fr]) if parts else Kc
+
     def _stiffness(self, x, q=None, G=None, spacing=None):
         """(Sc, dE/dx on the free DOFs, dF/dx . Sc, K): the slip's directions, gradients and
-        Hessian of F = E + spacing P_s on them (``spacing`` default ``self.spacing``)."""
+        Hessian of F = E + spacing P_s on them (``spacing`` default ``self.spacing``; along
+        the constrained reparametrisations with ``curvature``, :meth:`_curvature`)."""
         q = self.curve.jet(x) if q is None else q
-        Sc, _ = self.directions(x, q, G)
+        Sf, C = self.frame(x, q, G)
+        N = _null_combinations(Sf, C)
+        Sc = Sf @ N
         gE, g, H = self._derivatives(x, q, spacing)
-        return Sc, gE, Sc.T @ g, Sc.T @ H @ Sc
+        K = Sc.T @ H @ Sc
+        if self.curvature:
+            K = K + N.T @ self._curvature(x, Sf, C, g, self._constraint_hessians(q)) @ N
+        return Sc, gE, Sc.T @ g, K
 
     def _pole_coefficient(self, K, Sc, pole) -> float:
         """b of the metric stiffness b B^T B along the pole slope DOFs (B = their rows of Sc):
@@ -704,19 +790,28 @@ class SlavedSlip:
         constraints' Hessians Hess C_k from their densities' jets. The pole stiffness's
         coefficient b is held at its value at x (its x dependence, through K's largest diagonal
         entry in the null-space basis, is left out: measured 2.5e-4 of J with the slaving's
-        1e-6, 1.8e-6 with the flow's 1e-8, against 8.7e-7 without; test_jacobian.py)."""
+        1e-6, 1.8e-6 with the flow's 1e-8, against 8.7e-7 without; test_jacobian.py). With
+        ``curvature`` Kf carries :meth:`_curvature`'s term Kc and the right-hand side its
+        derivative at fixed c (:meth:`_curvature_derivative`); holding it fixed instead
+        left J 1.77 off far from the slip's rest and 1.6e-4 / 2.8e-4 off at the slaved mode
+        scene's start (membrane / L2), where Radau then took more evaluations with the model
+        Jacobian than with differences."""
         from membrane_fem.dissipation import l2_coefficients
         from membrane_fem.dynamics import coefficient_derivative
-        from membrane_fem.functionals import Jet2
 
-        op, fr, curve, tab = self.op, self.curve.free, self.curve, self.op.tab
+        fr, curve, tab = self.curve.free, self.curve, self.op.tab
         q = curve.jet(x) if q is None else q
         Sf, C = self.frame(x, q)
-        N = sla.null_space(C.T @ Sf, rcond=1e-13)
+        N = _null_combinations(Sf, C)
         Sc = Sf @ N
 
         gE, g, H = self._derivatives(x, q)
-        K = Sc.T @ H @ Sc
+        HC = self._constraint_hessians(q)
+        Kf = Sf.T @ H @ Sf
+        if self.curvature:
+            Kc, mu, gL = self._curvature(x, Sf, C, g, HC, parts=True)
+            Kf = Kf + Kc
+        K = N.T @ Kf @ N
         K = 0.5 * (K + K.T)
         pr = self._pole_rows
         b = self._pole_coefficient(K, Sc, self.flow_pole_stiffness)
@@ -725,7 +820,7 @@ class SlavedSlip:
         lam, Q = np.linalg.eigh(K)
         p, k, n, t = Sf.shape[1], C.shape[1], fr.size, self.time
         Sp = Sf[pr]
-        Kf = Sf.T @ H @ Sf + b * (Sp.T @ Sp)
+        Kf = Kf + b * (Sp.T @ Sp)
         floored = lam <= self.floor * np.abs(lam).max()
         if floored.any():
             if not self.floored_jacobian:
@@ -743,17 +838,12 @@ class SlavedSlip:
         sol = sla.lu_solve(lu, np.concatenate([-(Sf.T @ g) / t, np.zeros(k)]), check_finite=False)
         c, nu = sol[:p], sol[p:]
         sv = Sf @ c  # the slip on the free DOFs
-        # the constraints' Hessians and the compensations' derivatives
-        J2 = Jet2.variables(q)
-        dens = [fn.area_density] + ([fn.volume_density] if self.volume else [])
-        HC = [tab.matrix(d(J2).h)[np.ix_(fr, fr)] for d in dens]
-        if op.flow.translation:
-            HC.append(tab.matrix(fn.zmoment_density(J2).h)[np.ix_(fr, fr)])
+        # the compensations' derivatives (HC: the constraints' Hessians, above)
         M = tab.matrix(l2_coefficients(q, 1.0, 1.0))[np.ix_(fr, fr)]
         Mf = sla.cho_factor(M)
         ns = p - k  # Sf's reparametrisation columns; then the compensations (and ez)
         dcomp = []  # d(M^-1 C_k)/dx, (nfree, nfree), for the compensations built from M
-        for i in range(len(dens)):
+        for i in range(2 if self.volume else 1):  # M^-1 dS/dx (and M^-1 dV/dx)
             z = np.zeros(curve.ndof)
             z[fr] = Sf[:, ns + i]
             dMz = tab.matrix(coefficient_derivative(lambda qq: l2_coefficients(qq, 1.0, 1.0),
@@ -765,11 +855,21 @@ class SlavedSlip:
         wf = np.zeros(curve.ndof)
         wf[fr] = w
         Aw, Bc = reparametrisation_derivatives(curve, wf, c[:ns], self.D2)
-        dSw = np.zeros((p, n))
-        dSw[:ns] = Aw[:, fr]
+
+        def dframe(v, Av=None):  # d(Sf^T v)/dx at fixed v (p, nfree)
+            if Av is None:
+                vf = np.zeros(curve.ndof)
+                vf[fr] = v
+                Av = reparametrisation_derivatives(curve, vf, c[:ns], self.D2)[0]
+            out = np.zeros((p, n))
+            out[:ns] = Av[:, fr]
+            for i, dz in enumerate(dcomp):
+                out[ns + i] = dz.T @ v
+            return out
+
+        dSw = dframe(w, Aw)
         dSc = Bc[np.ix_(fr, fr)]
         for i, dz in enumerate(dcomp):
-            dSw[ns + i] = dz.T @ w
             dSc = dSc + c[ns + i] * dz
         dCs = np.array([sv @ h for h in HC])  # d(C^T s)/dx at fixed s
         es = 1e-6 / max(float(np.abs(sv).max()), 1e-300)
@@ -781,21 +881,70 @@ class SlavedSlip:
         dSp = np.zeros_like(dSc)
         dSp[pr] = dSc[pr]
         r1 = -(dSw + Sf.T @ (H / t + dHs + Hnu) + Sf.T @ (H @ dSc) + b * (Sf.T @ dSp))
+        if self.curvature:
+            r1 -= self._curvature_derivative(x, Sf, C, H, HC, mu, gL, c, sv, dSc, dcomp, dframe,
+                                             es)
         r2 = -(dCs + C.T @ dSc)
         dsol = sla.lu_solve(lu, np.vstack([r1, r2]), check_finite=False)
         s = np.zeros(curve.ndof)
         s[fr] = sv
         return s, -0.5 * float(gE @ sv), dSc + Sf @ dsol[:p]
 
+    def _curvature_derivative(self, x, Sf, C, H, HC, mu, gL, c, sv, dSc, dcomp, dframe, es):
+        """d(Kc c)/dx (p, nfree) at fixed c, Kc = :meth:`_curvature` = (G + G^T) / 2 - Sf^T
+        (sum_k mu_k Hess C_k) Sf with G c = [S(s)^T g_L; 0] and G^T c = Sf^T Bc^T g_L (s = Sf c,
+        Bc = d(S(x) c_r)/dx, constant): through s (dSc), g_L = g - C mu (d g_L = H_L - C dmu,
+        H_L = H - sum mu Hess C, dmu = (R^T C)^-1 (dR^T g_L + R^T H_L), R the compensations,
+        dR their derivatives ``dcomp``), the frame (``dframe``) and Hess C (its derivative
+        along s: the central difference with step ``es``, third derivatives being symmetric)."""
+        curve, fr = self.curve, self.curve.free
+        k, p = C.shape[1], Sf.shape[1]
+        ns = p - k
+        R = Sf[:, ns:]
+        Hmu = sum(m * h for m, h in zip(mu, HC))
+        HL = H - Hmu
+        dRg = np.zeros((k, fr.size))
+        for i, dz in enumerate(dcomp):  # the rigid z shift (translation) is constant
+            dRg[i] = dz.T @ gL
+        dmu = np.linalg.solve(R.T @ C, dRg + R.T @ HL)
+        dgL = HL - C @ dmu
+        gLf = np.zeros(curve.ndof)
+        gLf[fr] = gL
+        svf = np.zeros(curve.ndof)
+        svf[fr] = sv
+        AwL, BcL = reparametrisation_derivatives(curve, gLf, c[:ns], self.D2)
+        Ssv = reparametrisation_directions(curve, svf, self.D2)[fr]
+        da = np.zeros((p, fr.size))
+        da[:ns] = AwL[:, fr] @ dSc + Ssv.T @ dgL
+        Bff = BcL[np.ix_(fr, fr)]
+        db = dframe(Bff.T @ gL) + Sf.T @ (Bff.T @ dgL)
+        xp, xm = x.copy(), x.copy()
+        xp[fr] += es * sv
+        xm[fr] -= es * sv
+        hp = self._constraint_hessians(curve.jet(xp))
+        hm = self._constraint_hessians(curve.jet(xm))
+        dHmu = sum(m * (a - b) for m, a, b in zip(mu, hp, hm)) / (2.0 * es)
+        HCs = np.column_stack([h @ sv for h in HC])
+        dc = dframe(Hmu @ sv) + Sf.T @ (HCs @ dmu + dHmu + Hmu @ dSc)
+        return 0.5 * (da + db) - dc
+
+    def centroid(self, x) -> float:
+        """int z dS / S, the axial position the translation constraint keeps."""
+        return fn.value(self.curve, x, "zmoment") / fn.area(self.curve, x)
+
     def slave(self, x, projection, maxiter: int = SLAVED_INITIAL_ITERATIONS, tol=1e-13):
         """Carry x's parametrisation to the slaved one: Newton steps s(time = 1), each followed
         by ``projection`` (area, volume), until E changes by less than ``tol`` E in a step
         (measured on the sphere mode at 12 elements: the first three steps take E to 3e-12 of
         its limit, the later ones contract slowly, about 4 % per step, along a soft mode).
+        With the translation constraint the centroid int z dS / S is restored after each step
+        by a rigid axial shift (the slip keeps it to first order only: oblate-membrane's
+        slaved start at 48 elements had its centroid moved by -1.2e-4 R0, measured 2026-12-24).
         Returns (x, iterations, E change of the last step / E)."""
         fr = self.curve.free
         c0 = self.op.flow.c0
         E = fn.energy(self.curve, x, c0)
+        centroid = self.centroid(x) if self.op.flow.translation else None
         change = np.inf
         for k in range(maxiter):
             s, _ = self(x, time=1.0, pole_stiffness=self.pole_stiffness)
@@ -803,6 +952,8 @@ class SlavedSlip:
             step = float(np.abs(s).max())
             x = x + (s if step <= big else s * (big / step))
             x[fr] = projection(x[fr])[0]
+            if centroid is not None:
+                x = x - (self.centroid(x) - centroid) * self.ez
             E1 = fn.energy(self.curve, x, c0)
             change, E = abs(E1 - E) / abs(E1), E1
             if change < tol:
@@ -869,16 +1020,16 @@ class FemModel:
         self.c0 = sc.physics.c0
         self.volume = sc.physics.constrain_volume
         self.slaved = pressure is not None and SLAVED_SUFFIX in pressure
-        convex = fast_poles = False
+        convex = fast_poles = straight = False
         if self.slaved:
             pressure, _, option = pressure.partition(SLAVED_SUFFIX)
             pressure = pressure or None
-            fast_poles = option.endswith(SLAVED_FAST_POLES)
-            option = option.removesuffix(SLAVED_FAST_POLES)
-            if option not in ("", SLAVED_CONVEX):
+            flags = ["+" + f for f in option.split("+") if f]
+            known = (SLAVED_CONVEX, SLAVED_FAST_POLES, SLAVED_STRAIGHT)
+            if option and (option.count("+") != len(flags) or set(flags) - set(known)):
                 raise ValueError(f"unknown slaved-slip option {option!r} (only "
-                                 f"{SLAVED_CONVEX!r}, then {SLAVED_FAST_POLES!r})")
-            convex = option == SLAVED_CONVEX
+                                 f"{', '.join(repr(k) for k in known)})")
+            convex, fast_poles, straight = (k in flags for k in known)
             if sc.discretization.mesh != "material" or force != "full":
                 raise ValueError(f"pressure {pressure or ''}{SLAVED_SUFFIX!r}: the slaved slip is "
                                  f"the mesh motion; it needs [discretization] mesh = "
@@ -921,7 +1072,8 @@ class FemModel:
         self.slip = None
         if self.slaved:
             self.slip = SlavedSlip(self.op, self.volume, flow_pole_stiffness=(
-                SLAVED_FLOW_POLE_STIFFNESS if fast_poles else None))
+                SLAVED_FLOW_POLE_STIFFNESS if fast_poles else None), curvature=not straight)
+            self.resolution["slaved_hessian"] = "straight" if straight else "curved"
             self.resolution["slaved_flow_pole_stiffness"] = self.slip.flow_pole_stiffness
             if x0 is not None:
                 if convex:

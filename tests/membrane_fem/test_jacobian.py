@@ -117,20 +117,25 @@ def test_reparametrisation_derivatives_are_exact():
     assert _rel(Bc, _central(lambda z: reparametrisation_directions(curve, z) @ c, x)) < 1e-9
 
 
-@pytest.mark.parametrize("dissipation, volume, pole, tol", [
-    (("l2",), True, 0.0, 1e-5), (("l2",), True, SLAVED_FLOW_POLE_STIFFNESS, 1e-5),
-    (("l2",), True, None, 1e-3), (("membrane",), False, 0.0, 1e-5),
-    (("membrane",), False, None, 1e-3)])
-def test_slip_linearisation_is_the_derivative_of_the_slip(dissipation, volume, pole, tol):
+@pytest.mark.parametrize("dissipation, volume, pole, curvature, tol", [
+    (("l2",), True, 0.0, True, 1e-5), (("l2",), True, SLAVED_FLOW_POLE_STIFFNESS, True, 1e-5),
+    (("l2",), True, None, True, 1e-3), (("membrane",), False, 0.0, True, 1e-5),
+    (("membrane",), False, None, True, 1e-3), (("l2",), True, 0.0, False, 1e-5),
+    (("membrane",), False, 0.0, False, 1e-5)])
+def test_slip_linearisation_is_the_derivative_of_the_slip(dissipation, volume, pole, curvature,
+                                                          tol):
     """The slaved slip far from its rest (the shape above: |s| ~ 1e3), without a pole
     stiffness, with the flow's small one (+fastpoles) and with the slaving's (None), and with
-    the translation compensation (membrane alone, volume free). Measured (central differences
-    with steps 1e-6, which converge like step^2 to it): 8.7e-7 and 8.6e-7 without, 1.8e-6 with
-    1e-8, 2.5e-4 and 2.4e-4 with 1e-6: the stiffness's coefficient is held fixed (its x
-    dependence, through K's largest diagonal entry, is left out; SlavedSlip.linearisation)."""
+    the translation compensation (membrane alone, volume free); K along the constrained
+    reparametrisations (the default) and along straight lines (``curvature = False``).
+    Measured (central differences with steps 1e-6, which converge like step^2 to it, 2.9e-6 /
+    2.9e-7 at steps 1e-6 / 3e-7 for the membrane without a pole stiffness): 2.2e-7 and 2.9e-6
+    without, 2.8e-6 with 1e-8, 2.6e-4 and 1.9e-4 with 1e-6 (straight lines: 8.7e-7 and 8.6e-7
+    without): the stiffness's coefficient is held fixed (its x dependence, through K's largest
+    diagonal entry, is left out; SlavedSlip.linearisation)."""
     curve, x = _curve_and_shape()
     op = FlowOperator(curve, Flow(dissipation=dissipation, volume=volume))
-    sl = SlavedSlip(op, volume, flow_pole_stiffness=pole)
+    sl = SlavedSlip(op, volume, flow_pole_stiffness=pole, curvature=curvature)
     fr = curve.free
 
     def slip(y):
@@ -156,8 +161,10 @@ def _model(diss="l2", pressure="+slaved"):
 @pytest.mark.parametrize("diss, pressure", [("l2", "+slaved"), ("membrane", "P2+slaved"),
                                             ("l2", None)])
 def test_model_jacobian_is_the_derivative_of_its_velocity(diss, pressure):
-    """At the (slaved) start of the mode scene, 10 elements. Measured 4.7e-7 (L2 slaved),
-    8.9e-7 (membrane slaved; both with the slaving's pole stiffness, held fixed)."""
+    """At the (slaved) start of the mode scene, 10 elements. Measured 2.0e-6 (L2 slaved),
+    3.4e-6 (membrane slaved; both with the slaving's pole stiffness, held fixed; 1.4e-7 and
+    2.7e-7 with the straight-line K): the differences' own error, which falls like step^2
+    (membrane: 3.3e-4 / 3.4e-6 / 3.8e-7 at steps 1e-5 / 1e-6 / 3e-7)."""
     sc, m = _model(diss, pressure)
     J = m.jacobian(m.y0)
     assert J is not None and J.shape == (m.y0.size, m.y0.size)
@@ -166,16 +173,17 @@ def test_model_jacobian_is_the_derivative_of_its_velocity(diss, pressure):
 
 def test_model_jacobian_where_the_slip_hessian_is_floored():
     """A random 1e-3 displacement of the slaved start makes the slip's Hessian indefinite
-    (smallest eigenvalue -8.6e-3; the slip uses |eigenvalue| there). The linearisation holds
-    the floor's change of K fixed: measured 3.9e-2 relative to central differences (the slip's
-    part 0.105), its three fastest rates within 1 % (-2918, -1723, -1106 against -2892, -1717,
-    -1104): a Newton matrix, not the exact derivative. With ``floored_jacobian = False`` it
-    gives none (the integrator then takes differences)."""
+    (smallest eigenvalue -8.8e-3 along the constrained reparametrisations, -8.6e-3 along
+    straight lines; the slip uses |eigenvalue| there). The linearisation holds the floor's
+    change of K fixed: measured 0.114 relative to central differences (3.9e-2 with the
+    straight-line K, ``curvature = False``), its three fastest rates within 0.1 % (-29426,
+    -28336, -19522 against -29410, -28335, -19520): a Newton matrix, not the exact derivative.
+    With ``floored_jacobian = False`` it gives none (the integrator then takes differences)."""
     sc, m = _model()
     y = m.y0 + 1e-3 * np.random.default_rng(3).standard_normal(m.y0.size)
     J = m.jacobian(y)
     Jc = _central(lambda z: m.velocity(z)[0], y)
-    assert 1e-3 < _rel(J, Jc) < 0.1
+    assert 1e-3 < _rel(J, Jc) < 0.2
     fast, fast_c = np.sort(np.linalg.eigvals(J).real)[:3], np.sort(np.linalg.eigvals(Jc).real)[:3]
     assert np.allclose(fast, fast_c, rtol=0.02)
     m.slip.floored_jacobian = False

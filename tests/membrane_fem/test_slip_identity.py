@@ -94,29 +94,45 @@ def _stomatocyte(mesh="material"):
 
 
 def test_convex_spacing_stops_the_runaway_initial_slaving():
-    """stomatocyte-membrane (c0 = 0.2 quenched to 0), 24 elements: with spacing weight 1 the
-    slip's Hessian has a negative direction (smallest eigenvalue -4.6, measured) and the
-    initial slaving runs away along it (30 clamped steps, W from 0.249 to 1.04e3); "+convex"
-    takes the weight 10 (smallest eigenvalue 8.5e-4) and the slaved start keeps W at 0.253."""
+    """stomatocyte-membrane (c0 = 0.2 quenched to 0), 24 elements. With the slip's Hessian
+    along straight lines ("+straight") and spacing weight 1 it has a negative direction
+    (smallest eigenvalue -4.6, measured) and the initial slaving runs away along it (30 clamped
+    steps, W from 0.249 to 1.04e3); "+convex" takes the weight 10 there (smallest eigenvalue
+    8.5e-4) and the slaved start keeps W at 0.252 (30 steps, not converged: the slip's
+    velocity at the start 5.4e-3). Along the constrained reparametrisations (the default) the
+    weight 1 is definite (smallest eigenvalue 1.4e-3) and the slaving converges in 4 steps
+    (velocity 7e-8 left), W 1.0 % above the unslaved start's."""
     from membrane_fem.relaxation import initial_curve
 
     sc = _stomatocyte()
-    m = FemModel(sc, 24, "P2+slaved+convex")
+    _, x0, _ = initial_curve(sc, 24)
+    m = FemModel(sc, 24, "P2+slaved+convex+straight")
     tried = m.info["slaved_spacing_tried"]
     assert [w for w, _ in tried] == [1.0, 10.0] and tried[0][1] < 0.0 < tried[1][1]
     assert m.slip.spacing == 10.0 and m.resolution["slaved_spacing"] == 10.0
-    _, x0, _ = initial_curve(sc, 24)
+    assert m.resolution["slaved_hessian"] == "straight"
     W0, W = m.op.velocity(x0)[2], m.observe(m.y0)["W"]
-    assert abs(W / W0 - 1.0) < 0.05  # measured 1.6e-2
+    assert abs(W / W0 - 1.0) < 0.05  # measured 1.1e-2
+    m = FemModel(sc, 24, "P2+slaved+convex")
+    tried = m.info["slaved_spacing_tried"]
+    assert [w for w, _ in tried] == [1.0] and tried[0][1] > 0.0
+    assert m.resolution["slaved_hessian"] == "curved"
+    assert m.info["slaved_initial"]["iterations"] < 10  # measured 4
+    assert np.abs(m.slip(m.x(m.y0))[0]).max() < 1e-5  # measured 7e-8
+    assert abs(m.observe(m.y0)["W"] / W0 - 1.0) < 0.05  # measured 1.0e-2
     with pytest.raises(ValueError, match="slaved-slip option"):
         FemModel(sc, 8, "P2+slaved+nonsense")
+    with pytest.raises(ValueError, match="slaved-slip option"):
+        FemModel(sc, 8, "P2+slaved+convexstraight")
 
 
 def test_the_pole_stiffness_keeps_the_quenched_initial_slaving_in_place(monkeypatch):
-    """stomatocyte-membrane (c0 0.2 -> 0), 24 elements, floor SLAVED_FLOOR = 1e-12: the two pole
-    slope directions are near-null and indefinite, and without SLAVED_POLE_STIFFNESS the
-    initial slaving runs along them (measured: W 0.249 -> 1.227, e down 6.4e-6); with it W
-    stays at 0.252 (e down 2.3e-7)."""
+    """stomatocyte-membrane (c0 0.2 -> 0), 24 elements, floor SLAVED_FLOOR = 1e-12, the
+    slip's Hessian along straight lines ("+straight"): the two pole slope directions are
+    near-null and indefinite, and without SLAVED_POLE_STIFFNESS the initial slaving runs along
+    them (measured: W 0.249 -> 1.227, e down 6.4e-6); with it W stays at 0.252 (e down
+    2.3e-7). Along the constrained reparametrisations (the default) they are definite and the
+    slip needs no pole stiffness (SlavedSlip: none by default)."""
     from membrane_fem import relaxation as FR
 
     assert FR.SLAVED_FLOOR == 1e-12 and FR.SLAVED_POLE_STIFFNESS > 0.0
@@ -125,9 +141,13 @@ def test_the_pole_stiffness_keeps_the_quenched_initial_slaving_in_place(monkeypa
     W0 = None
     for stiff, lo, hi in ((FR.SLAVED_POLE_STIFFNESS, 0.98, 1.03), (0.0, 3.0, np.inf)):
         monkeypatch.setattr(FR, "SLAVED_POLE_STIFFNESS", stiff)
-        m = FemModel(sc, 24, "P2+slaved+convex")
+        m = FemModel(sc, 24, "P2+slaved+convex+straight")
         W0 = m.op.velocity(x0)[2] if W0 is None else W0
         assert lo < m.observe(m.y0)["W"] / W0 < hi, stiff
+    m = FemModel(sc, 24, "P2+slaved+convex")
+    assert m.slip.pole_stiffness == 0.0
+    assert m.slip.flow_pole_stiffness == FR.SLAVED_POLE_STIFFNESS
+    assert 0.98 < m.observe(m.y0)["W"] / W0 < 1.03  # measured 1.010
 
 
 def _tangential_rates(m, y):
@@ -151,13 +171,17 @@ def _tangential_rates(m, y):
 
 
 def test_the_flows_slip_relaxes_the_pole_directions_at_its_own_rate():
-    """stomatocyte-l2 (the slaved L2 flow), 24 elements, at the slaved initial state: every
-    tangential mode of the flow relaxes at 0.3 / SLAVED_TIME or faster with "+fastpoles"
-    (measured: slowest 615 / tau with SLAVED_FLOW_POLE_STIFFNESS 1e-8, 625 without any; the
-    slip's rate 1 / SLAVED_TIME = 1000). Without the option the flow keeps the initial
-    slaving's pole stiffness and the two pole slope directions relax at 199 and 252 / tau (at
-    the end state at 48 elements 9.9 and 16 / tau, beside the shape mode's 10.5: they made the
-    fitted tau_E 1.5e-2 long; membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS)."""
+    """stomatocyte-l2 (the slaved L2 flow), 24 elements, at the slaved initial state, the
+    slip's Hessian along straight lines ("+straight"): every tangential mode of the flow
+    relaxes at 0.3 / SLAVED_TIME or faster with "+fastpoles" (measured: slowest 615 / tau
+    with SLAVED_FLOW_POLE_STIFFNESS 1e-8, 625 without any; the slip's rate 1 / SLAVED_TIME =
+    1000). Without the option the flow keeps the initial slaving's pole stiffness and the two
+    pole slope directions relax at 199 and 252 / tau (at the end state at 48 elements 9.9 and
+    16 / tau, beside the shape mode's 10.5: they made the fitted tau_E 1.5e-2 long;
+    membrane_fem.relaxation.SLAVED_FLOW_POLE_STIFFNESS). Along the constrained
+    reparametrisations (the default: the slaving takes no pole stiffness, the flow
+    SLAVED_POLE_STIFFNESS) the same: slowest 797 / tau with the option, 132 and 296 / tau
+    without."""
     from membrane_fem import relaxation as FR
     from vesicle_common.scenes import load
 
@@ -166,13 +190,19 @@ def test_the_flows_slip_relaxes_the_pole_directions_at_its_own_rate():
     sc = dataclasses.replace(sc, discretization=dataclasses.replace(sc.discretization,
                                                                       mesh="material"))
     fast = 0.3 / FR.SLAVED_TIME
-    m = FemModel(sc, 24, "+slaved+convex+fastpoles")
+    m = FemModel(sc, 24, "+slaved+convex+straight+fastpoles")
     assert m.slip.flow_pole_stiffness == FR.SLAVED_FLOW_POLE_STIFFNESS
     assert m.resolution["slaved_flow_pole_stiffness"] == FR.SLAVED_FLOW_POLE_STIFFNESS
     assert _tangential_rates(m, m.y0).min() > fast
-    m = FemModel(sc, 24, "+slaved+convex")
+    m = FemModel(sc, 24, "+slaved+convex+straight")
     assert m.slip.flow_pole_stiffness == m.slip.pole_stiffness == FR.SLAVED_POLE_STIFFNESS
     assert _tangential_rates(m, m.y0).min() < fast
+    m = FemModel(sc, 24, "+slaved+convex+fastpoles")
+    assert m.slip.pole_stiffness == 0.0
+    assert _tangential_rates(m, m.y0).min() > 2.0 * fast  # measured 797
+    m = FemModel(sc, 24, "+slaved+convex")
+    assert m.slip.flow_pole_stiffness == FR.SLAVED_POLE_STIFFNESS
+    assert _tangential_rates(m, m.y0).min() < fast  # measured 132
 
 
 def test_a_non_finite_velocity_is_raised_for_the_newton_iteration():
@@ -233,3 +263,34 @@ def test_slaved_l2_mode_decays_at_the_linearised_rate(tmp_path):
     assert s["energy_identity_error_cumulative"] < 1e-7
     assert s["energy_identity_error"] < 1e-6
     assert abs(s["slip_dissipation_fraction"]) < 1e-5
+
+
+def test_the_singular_oblate_start_is_slaved_in_place():
+    """oblate-membrane (its start is singular in the continuum, module doc), 24 elements: along
+    the constrained reparametrisations the initial slaving converges in 5 Newton steps, moves
+    the rims' axial extent by 1.7e-7 R0 and lowers e by 5.8e-6; along straight lines it did
+    not converge in 30 (the rims moved by 9.1e-4 and 9.5e-4 R0, e down 9.0e-4).
+    The centroid is restored after each step either way (measured -1.2e-4 R0 without, at 48
+    elements, straight)."""
+    from membrane_fem import functionals as fn
+    from membrane_fem.relaxation import initial_curve
+    from vesicle_common.scenes import load
+
+    sc = load("oblate-membrane")
+    sc = dataclasses.replace(sc, discretization=dataclasses.replace(sc.discretization,
+                                                                      mesh="material"))
+    _, x0, _ = initial_curve(sc, 24)
+    m = FemModel(sc, 24, "P2+slaved")
+    zv = m.curve.z_value
+    x1 = m.x(m.y0)
+    info = m.info["slaved_initial"]
+    assert info["iterations"] < 10
+    assert abs(info["energy_change"]) < 2e-5 * fn.energy(m.curve, x0, m.c0) / (8 * np.pi)
+    extent = lambda x: np.array([x[zv].min(), x[zv].max()])  # noqa: E731 (the rims)
+    assert np.abs(extent(x1) - extent(x0)).max() < 1e-5
+    assert abs(m.slip.centroid(x1) - m.slip.centroid(x0)) < 1e-12
+    m = FemModel(sc, 24, "P2+slaved+straight")
+    x1 = m.x(m.y0)
+    assert m.info["slaved_initial"]["iterations"] == 30
+    assert np.abs(extent(x1) - extent(x0)).max() > 1e-4
+    assert abs(m.slip.centroid(x1) - m.slip.centroid(x0)) < 1e-12
