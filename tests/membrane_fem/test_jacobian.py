@@ -162,9 +162,9 @@ def _model(diss="l2", pressure="+slaved"):
                                             ("l2", None)])
 def test_model_jacobian_is_the_derivative_of_its_velocity(diss, pressure):
     """At the (slaved) start of the mode scene, 10 elements. Measured 2.0e-6 (L2 slaved),
-    3.4e-6 (membrane slaved; both with the slaving's pole stiffness, held fixed; 1.4e-7 and
+    3.3e-6 (membrane slaved; both with the flow's pole stiffness, held fixed; 1.4e-7 and
     2.7e-7 with the straight-line K): the differences' own error, which falls like step^2
-    (membrane: 3.3e-4 / 3.4e-6 / 3.8e-7 at steps 1e-5 / 1e-6 / 3e-7)."""
+    (membrane: 3.3e-4 / 3.3e-6 / 3.1e-7 at steps 1e-5 / 1e-6 / 3e-7)."""
     sc, m = _model(diss, pressure)
     J = m.jacobian(m.y0)
     assert J is not None and J.shape == (m.y0.size, m.y0.size)
