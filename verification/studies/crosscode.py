@@ -212,6 +212,15 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: longer up-down symmetric (z from -0.37691 to 0.37662 R0, the spline's +-0.37613) and its
 #: centroid sits at -1.2e-4 R0 (the spline's at 4e-15); the slip keeps int z dS to first order
 #: in each of the initial slaving's Newton steps only, and the flow keeps it from there.
+#: Since 2026-12-25 the FEM slip's Hessian is taken along the constrained reparametrisations
+#: (membrane_fem.relaxation.SlavedSlip._curvature; the straight-line one had O(force) negative
+#: directions, so its initial slaving of the singular start did not converge in 30 steps and
+#: moved the shape) and the slaving restores the centroid after each step. Through run_case at
+#: 48/48 (tau / e / shapes, FEM wall): oblate-membrane 4.4e-6 / 2.7e-11 / 7.3e-7 R0 (at t = 0),
+#: 372 s (was 740 s): every target met, identity per body interval 2.5e-9 (FEM); its initial
+#: slaving converges in 6 Newton steps and keeps z within +-0.3761213 R0. pear-membrane 9.4e-7 /
+#: 6.3e-10 / 3.0e-6 R0, 104 s (was 155 s); pear-membrane-free 1.4e-6 / 2.2e-12 / 4.3e-6 R0, 171 s
+#: (was 246 s); FEM identities 8.9e-10 and 4.6e-10.
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
               ("pear-membrane-free", 48, 48), ("pear-stokes", 48, 48),
