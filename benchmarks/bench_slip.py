@@ -10,7 +10,10 @@ For stomatocyte-membrane's start ("P2/2+slaved+convex") it prints the millisecon
 flow's velocity, of the slip and of both, with the slip's spacing functional assembled from the
 curve's tables (the solver's path) and, as the baseline in the same run, by scikit-fem's forms
 (the best of five batches each, the two alternating); then their ratio and the largest
-difference of the two velocities.
+difference of the two velocities; and the slip with its Hessian along straight lines
+(``SlavedSlip.curvature = False``, the slip before 2026-12-25) beside the default's Hessian
+along the constrained reparametrisations, which adds the constraints' Hessians and the
+reparametrisations' second-order term.
 """
 from __future__ import annotations
 
@@ -61,6 +64,13 @@ def main(argv=None) -> int:
         finally:
             fn.spacing_penalty = tabulated
 
+    def straight(slip, f):
+        slip.curvature = False
+        try:
+            return f()
+        finally:
+            slip.curvature = True
+
     with threadpool_limits(limits=1, user_api="blas"):
         for el in [int(e) for e in args.elements.split(",") if e.strip()]:
             m = FR.FemModel(sc, el, "P2/2+slaved+convex")
@@ -68,12 +78,14 @@ def main(argv=None) -> int:
             x = m.x(y)
             flow = _ms(lambda: m.op.velocity(x), args.repeat)
             # the two paths alternate batch by batch, so that a slow spell hits both
-            best = {k: np.inf for k in ("st", "sf", "bt", "bf")}
+            best = {k: np.inf for k in ("st", "sf", "bt", "bf", "ss")}
             for _ in range(5):
                 for key, sp, f in (("st", tabulated, lambda: m.slip(x)),
                                    ("sf", forms, lambda: m.slip(x)),
                                    ("bt", tabulated, lambda: m.velocity_slip(y)),
-                                   ("bf", forms, lambda: m.velocity_slip(y))):
+                                   ("bf", forms, lambda: m.velocity_slip(y)),
+                                   ("ss", tabulated,
+                                    lambda: straight(m.slip, lambda: m.slip(x)))):
                     best[key] = min(best[key], timed(sp, lambda: _ms(f, args.repeat, 1)))
             st, sf, bt, bf = best["st"], best["sf"], best["bt"], best["bf"]
             vt = m.velocity_slip(y)[0]
@@ -81,7 +93,9 @@ def main(argv=None) -> int:
             print(f"{el:3d} elements, {y.size} free DOFs: flow {flow:6.2f} ms | slip {st:6.2f} ms "
                   f"(forms {sf:6.2f}) | both {bt:6.2f} ms (forms {bf:6.2f}) | forms / tables "
                   f"{bf / bt:4.2f} | max |difference| / max |velocity| "
-                  f"{np.abs(vt - vf).max() / np.abs(vf).max():.1e}", flush=True)
+                  f"{np.abs(vt - vf).max() / np.abs(vf).max():.1e} | slip along straight "
+                  f"lines {best['ss']:6.2f} ms (curved / straight {st / best['ss']:4.2f})",
+                  flush=True)
     return 0
 
 

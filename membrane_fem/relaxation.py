@@ -675,19 +675,29 @@ class SlavedSlip:
             H = H + spacing * (Hs - 2.0 * np.outer(gL, gL))
         return gE[fr], g[fr], H[np.ix_(fr, fr)]
 
-    def _constraint_hessians(self, q) -> list:
-        """The Hessians (nfree, nfree) of the constraints of :meth:`frame` (area, volume if
-        constrained, int z dS with the translation constraint), in C's column order."""
+    def _constraint_densities(self, q) -> list:
+        """The constraints of :meth:`frame` (area, volume if constrained, int z dS with the
+        translation constraint), in C's column order, as second-order jets of their densities."""
         from membrane_fem.functionals import Jet2
 
-        fr, tab = self.curve.free, self.op.tab
         J2 = Jet2.variables(q)
         dens = [fn.area_density] + ([fn.volume_density] if self.volume else [])
         if self.op.flow.translation:
             dens.append(fn.zmoment_density)
-        return [tab.matrix(d(J2).h)[np.ix_(fr, fr)] for d in dens]
+        return [d(J2) for d in dens]
 
-    def _curvature(self, x, Sf, C, g, HC, parts: bool = False):
+    def _constraint_hessians(self, q) -> list:
+        """The Hessians (nfree, nfree) of the constraints of :meth:`frame`, in C's order."""
+        fr, tab = self.curve.free, self.op.tab
+        return [tab.matrix(j.h)[np.ix_(fr, fr)] for j in self._constraint_densities(q)]
+
+    def _constraint_hessian_sum(self, q, weights) -> np.ndarray:
+        """sum_k weights_k Hess C_k (nfree, nfree), assembled once (the slip's hot path)."""
+        fr = self.curve.free
+        h = sum(w * j.h for w, j in zip(weights, self._constraint_densities(q)))
+        return self.op.tab.matrix(h)[np.ix_(fr, fr)]
+
+    def _curvature(self, x, Sf, C, g, HC=None, parts: bool = False, q=None):
         """(p, p), in the frame's coordinates: what the second-order path adds to Sf^T H Sf,
         so that K = N^T (Sf^T H Sf + this) N is the Hessian of F along the constrained
         reparametrisations rather than along straight lines (H, g F's Hessian and gradient on
@@ -705,8 +715,9 @@ class SlavedSlip:
         force: at the quenched stomatocyte-membrane start (24 elements) its smallest eigenvalue
         is -22.6 without the spacing functional and -22.0 with weight 0.01, against -1.1e-3 and
         +3.3e-4 with this term (64 elements: -10.1, -9.7 against -8.3e-5, +4.3e-6; the relaxed
-        end state -0.24, -0.16 against -9.0e-5, +2.7e-6). With ``parts`` returns (that, mu,
-        g_L on the free DOFs)."""
+        end state -0.24, -0.16 against -9.0e-5, +2.7e-6). Without ``HC`` the sum
+        sum_k mu_k Hess C_k is assembled at once from the jet ``q``. With ``parts`` returns
+        (that, mu, g_L on the free DOFs)."""
         fr = self.curve.free
         k = C.shape[1]
         ns = Sf.shape[1] - k
@@ -717,7 +728,8 @@ class SlavedSlip:
         Aw, _ = reparametrisation_derivatives(self.curve, gL, np.zeros(ns), self.D2)
         G = np.zeros((Sf.shape[1],) * 2)
         G[:ns] = Aw[:, fr] @ Sf
-        Hmu = sum(m * h for m, h in zip(mu, HC))
+        Hmu = (self._constraint_hessian_sum(self.curve.jet(x) if q is None else q, mu)
+               if HC is None else sum(m * h for m, h in zip(mu, HC)))
         Kc = 0.5 * (G + G.T) - Sf.T @ (Hmu @ Sf)
         return (Kc, mu, gL[fr]) if parts else Kc
 
@@ -732,7 +744,7 @@ class SlavedSlip:
         gE, g, H = self._derivatives(x, q, spacing)
         K = Sc.T @ H @ Sc
         if self.curvature:
-            K = K + N.T @ self._curvature(x, Sf, C, g, self._constraint_hessians(q)) @ N
+            K = K + N.T @ self._curvature(x, Sf, C, g, q=q) @ N
         return Sc, gE, Sc.T @ g, K
 
     def _pole_coefficient(self, K, Sc, pole) -> float:

@@ -200,6 +200,21 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: the convex one does not run (64 elements: steps 3e-6 tau at t = 1.1 tau; its Hessian is
 #: indefinite at the start, and at the end state too below weight 10: smallest eigenvalues -0.16,
 #: -5.7e-2, -6e-6 at 0.01, 0.1, 1).
+#: That diagnosis of the tau miss was wrong (measured 2026-12-25, with the slip's Hessian along
+#: the constrained reparametrisations, membrane_fem.relaxation.SlavedSlip._curvature, which is
+#: definite at weight 1 where the straight-line one needed 10): at 64 elements P2/2+slaved+convex
+#: (weight 1) still circulates at its end (W = 1.72e-8 = -W_slip) and fits tau_E 0.0245796 s,
+#: while P2+slaved+convex, whose P2 tension leaves no weakly divergence-free motion, comes to
+#: rest (W 8e-13, W_slip 5e-12 at t = 0.65 s) and fits 0.0245814 s (662 steps, 328 s); both end
+#: at e = 1.98383425100, 3.7e-8 above the spline's 128 spans. Neither the circulation nor the
+#: spacing weight sets the FEM's tau_E; at 64 elements it is 7.7e-4 from the spline's 64 spans
+#: (0.0245626 s), about as far as the spline's 64 is from its own 128 (2.2e-3), and its energy
+#: excess over its end value at 0.25 s sits 0.24 % above the spline 128's, as the spline 64's
+#: does (0.23 %): the FEM at 64 is under-resolved like the spline at 64. Its convergence was not
+#: measured: at 96 elements the P2 flow is stiff (the physical flow's Jacobian has eigenvalues
+#: to -1.6e9 / tau against -2.3e8 at 64, about h^-4.7; its model Jacobian is exact to 3e-8 and
+#: the simplified Newton contracts by 4e-3 at h = 1e-2 tau) and its steps stayed at 8e-4 tau
+#: (2348 steps to t = 3.2 tau in 1842 s; stopped).
 #: The pears at 48/48 through run_case (measured 2026-12-25 at load ~3-4, tau / e / shapes,
 #: spline / FEM wall): pear-membrane 1.0e-6 / 6.3e-10 / 3.0e-6 R0, 36 / 155 s;
 #: pear-membrane-free 1.4e-6 / 2.1e-12 / 4.3e-6, 29 / 246 s; pear-stokes 1.4e-6 / 3.9e-9 /
