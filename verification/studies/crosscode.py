@@ -214,7 +214,14 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: measured: at 96 elements the P2 flow is stiff (the physical flow's Jacobian has eigenvalues
 #: to -1.6e9 / tau against -2.3e8 at 64, about h^-4.7; its model Jacobian is exact to 3e-8 and
 #: the simplified Newton contracts by 4e-3 at h = 1e-2 tau) and its steps stayed at 8e-4 tau
-#: (2348 steps to t = 3.2 tau in 1842 s; stopped).
+#: (2348 steps to t = 3.2 tau in 1842 s; stopped). Through run_case at 64/64 with the curved
+#: slip (P2+slaved+convex, tau / e / shapes, spline / FEM wall): stomatocyte-stokes 1.6e-4 /
+#: 3.5e-8 / 2.3e-6 R0, 110 / 1566 s (with P2/2 and the straight-line slip: 4.7e-3 / 4.8e-8 /
+#: 1.8e-4); stomatocyte-membrane-stokes 2.8e-4 / 3.5e-8 / 2.4e-6 R0, 147 / 866 s (P2/2: 2.5e-4 /
+#: 3.6e-8 / 3.7e-6); identities per body interval 1.2e-9 to 2.8e-9. The FEM's fitted tau_E
+#: 0.0557057 / 0.0790194 s are 6.5e-4 / 1.1e-3 from the spline's 128 spans; all three FEM
+#: stomatocytes end 3.5e-8 to 3.7e-8 above the spline's converged e, the FEM statics' error on
+#: the flow's mesh (adapted to the c0 = 0.2 start) at 64 elements.
 #: The pears at 48/48 through run_case (measured 2026-12-25 at load ~3-4, tau / e / shapes,
 #: spline / FEM wall): pear-membrane 1.0e-6 / 6.3e-10 / 3.0e-6 R0, 36 / 155 s;
 #: pear-membrane-free 1.4e-6 / 2.1e-12 / 4.3e-6, 29 / 246 s; pear-stokes 1.4e-6 / 3.9e-9 /
