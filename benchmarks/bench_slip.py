@@ -57,19 +57,19 @@ def main(argv=None) -> int:
         P, g, Hs, gL = tabulated(c, xx, scale)
         return P, g, Hs.toarray(), gL
 
-    def timed(sp, f):
-        fn.spacing_penalty = sp
+    def patched(obj, attr, value, f):  # f() with obj.attr = value, then restored
+        old = getattr(obj, attr)
+        setattr(obj, attr, value)
         try:
             return f()
         finally:
-            fn.spacing_penalty = tabulated
+            setattr(obj, attr, old)
+
+    def timed(sp, f):
+        return patched(fn, "spacing_penalty", sp, f)
 
     def straight(slip, f):
-        slip.curvature = False
-        try:
-            return f()
-        finally:
-            slip.curvature = True
+        return patched(slip, "curvature", False, f)
 
     with threadpool_limits(limits=1, user_api="blas"):
         for el in [int(e) for e in args.elements.split(",") if e.strip()]:
