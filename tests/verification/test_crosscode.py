@@ -173,7 +173,7 @@ def test_the_free_stomatocyte_pairs_the_fems_slaved_l2_flow_with_the_splines_own
     the spline's slaved flow does not pass it at 48 spans (FEM_SLAVED_L2_SCENES), so the FEM
     runs slaved and the spline on its own mesh, in the full study at 48 spans / 24 elements."""
     assert cc.fem_settings("stomatocyte-l2-free") == {"fem_mesh": "material",
-                                                      "fem_pressure": "+slaved+convex"}
+                                                      "fem_pressure": "+slaved+convex+straight"}
     assert cc.spline_settings("stomatocyte-l2-free") == {"spline_slip": False}
     assert ("stomatocyte-l2-free", 48, 24) in cc.FULL_PAIRS
     # the pair that meets every target (measured, FULL_PAIRS' record)
@@ -182,9 +182,10 @@ def test_the_free_stomatocyte_pairs_the_fems_slaved_l2_flow_with_the_splines_own
     # stomatocyte-membrane-free (FULL_MAX_WALL)
     paired = {p[0] for p in cc.FULL_PAIRS}
     assert set(cc._shipped()) - paired == {"stomatocyte-membrane-free"}
-    # the slaved stomatocyte-l2 keeps only the small pole stiffness in the FEM's flow
-    assert cc.fem_settings("stomatocyte-l2") == {"fem_mesh": "material",
-                                                 "fem_pressure": "+slaved+convex+fastpoles"}
+    # the slaved stomatocyte-l2 keeps only the small pole stiffness in the FEM's flow, and the
+    # slip's straight-line Hessian it was measured with (FEM_STRAIGHT_SCENES)
+    assert cc.fem_settings("stomatocyte-l2") == {
+        "fem_mesh": "material", "fem_pressure": "+slaved+convex+fastpoles+straight"}
     # the other free L2 scene keeps both solvers' own meshes
     assert cc.fem_settings("pear-l2-free") == {"fem_mesh": None, "fem_pressure": None}
 

@@ -149,6 +149,15 @@ FEM_SLAVED_L2_SCENES = ("stomatocyte-l2-free",)
 #: long. Not stomatocyte-l2-free: it collapses in the retraction with the small one (24
 #: elements); not the membrane stomatocytes: the same tau_E, 1.65x the wall (64 elements)
 FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
+#: scenes whose FEM slip keeps its Hessian along straight lines ("+straight", membrane_fem.
+#: relaxation.SLAVED_STRAIGHT), the slip their records were measured with. stomatocyte-l2 at
+#: 128 spans / 96 elements (measured 2026-12-25 through run_case): with the curved Hessian (the
+#: spacing weight 1 where the straight one took 100) the FEM crawled near its end, steps 1e-5 s
+#: at t = 8.6 ms when FULL_MAX_WALL stopped it (2302 steps; its shapes within 1.9e-7 R0 of the
+#: spline's until then, e 9e-10 above the spline's end), where the straight one finishes in
+#: 1273 s with every target met; which of the two (the Hessian or the weight) slows it is not
+#: separated. stomatocyte-l2-free: its retraction was measured with the straight one only
+FEM_STRAIGHT_SCENES = ("stomatocyte-l2", "stomatocyte-l2-free")
 #: full: these pairs too (besides every shipped scene at its own resolution), each solver's
 #: run with the wall limit set to FULL_MAX_WALL s. The stomatocytes since the spline's regraded
 #: start (spline_ref.relaxation.curvature_graded; measured 2026-12-22 at load ~3, spline / FEM
@@ -316,8 +325,8 @@ def fem_settings(name: str) -> dict:
     spline's 24 1.98736870). An L2 scene the spline runs slaved (:data:`SLAVED_SPLINE_SCENES`:
     stomatocyte-l2), or one in :data:`FEM_SLAVED_L2_SCENES` (stomatocyte-l2-free), runs the
     slaved L2 flow ("+slaved+convex"), those in :data:`FEM_FAST_POLES_SCENES` with the flow's
-    small pole stiffness ("+slaved+convex+fastpoles"). Otherwise the scene's own (material
-    mesh)."""
+    small pole stiffness ("+slaved+convex+fastpoles"), those in :data:`FEM_STRAIGHT_SCENES` with
+    the slip's former Hessian ("+straight"). Otherwise the scene's own (material mesh)."""
     from vesicle_common.scenes import load
 
     d = load(name).physics.dissipation
@@ -325,7 +334,8 @@ def fem_settings(name: str) -> dict:
         # the slaved L2 flow (no tension space), as the spline runs it (or, FEM_SLAVED_L2_
         # SCENES, where the FEM's material mesh collapses and the spline's does not)
         fast = "+fastpoles" if name in FEM_FAST_POLES_SCENES else ""
-        return {"fem_mesh": "material", "fem_pressure": "+slaved+convex" + fast}
+        straight = "+straight" if name in FEM_STRAIGHT_SCENES else ""
+        return {"fem_mesh": "material", "fem_pressure": "+slaved+convex" + fast + straight}
     if "membrane" in d or "stokes" in d:
         if name.startswith("stomatocyte"):
             return {"fem_mesh": "material", "fem_pressure": "P2+slaved+convex"}
