@@ -251,8 +251,9 @@ FEM_STRAIGHT_SCENES = ("stomatocyte-l2", "stomatocyte-l2-free")
 #: 372 s (was 740 s): every target met, identity per body interval 2.5e-9 (FEM); its initial
 #: slaving converges in 6 Newton steps and keeps z within +-0.3761213 R0. pear-membrane 9.4e-7 /
 #: 6.3e-10 / 3.0e-6 R0, 104 s (was 155 s); pear-membrane-free 1.4e-6 / 2.2e-12 / 4.3e-6 R0, 171 s
-#: (was 246 s); pear-stokes 1.3e-6 / 3.9e-9 / 4.1e-6 R0, 296 s (was 631 s); FEM identities
-#: 8.9e-10, 4.6e-10 and 3.1e-9.
+#: (was 246 s); pear-stokes 1.3e-6 / 3.9e-9 / 4.1e-6 R0, 296 s (was 631 s);
+#: pear-membrane-stokes 1.3e-6 / 3.9e-9 / 4.1e-6 R0, 317 s (was 660 s); FEM identities 8.9e-10,
+#: 4.6e-10, 3.1e-9 and 2.9e-9.
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
               ("pear-membrane-free", 48, 48), ("pear-stokes", 48, 48),
