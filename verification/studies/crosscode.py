@@ -156,7 +156,9 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: at t = 8.6 ms when FULL_MAX_WALL stopped it (2302 steps; its shapes within 1.9e-7 R0 of the
 #: spline's until then, e 9e-10 above the spline's end), where the straight one finishes in
 #: 1273 s with every target met; which of the two (the Hessian or the weight) slows it is not
-#: separated. stomatocyte-l2-free: its retraction was measured with the straight one only
+#: separated. With "+straight" the pair meets every target again (re-measured 2026-12-25 after
+#: the change, run_case 128/96: tau 4.8e-6, e 7.9e-10, shapes 9.9e-7 R0, 5.4e-7 aligned; 88 /
+#: 1122 s). stomatocyte-l2-free: its retraction was measured with the straight one only
 FEM_STRAIGHT_SCENES = ("stomatocyte-l2", "stomatocyte-l2-free")
 #: full: these pairs too (besides every shipped scene at its own resolution), each solver's
 #: run with the wall limit set to FULL_MAX_WALL s. The stomatocytes since the spline's regraded
