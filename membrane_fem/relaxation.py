@@ -204,6 +204,7 @@ from membrane_fem.geometry import HermiteCurve, make_nodes
 from membrane_fem.statics import classify, shape_metrics
 from vesicle_common import driver
 from vesicle_common.scenes import Scene, load
+from vesicle_common.slip import SLAVED_L2_TANGENTIAL, convex_weight, null_combinations
 
 S0 = 4.0 * np.pi
 EIGHT_PI = 8.0 * np.pi
@@ -574,11 +575,6 @@ def reparametrisation_derivatives(curve, w, c, D2=None) -> tuple[np.ndarray, np.
     return Aw, Bc
 
 
-def _null_combinations(Sf, C) -> np.ndarray:
-    """Orthonormal N with C^T Sf N = 0: the slip's directions Sc = Sf N (SlavedSlip)."""
-    return sla.null_space(C.T @ Sf, rcond=1e-13)
-
-
 class SlavedSlip:
     """The parametrisation's slip of pressure = "P2+slaved": the DOF velocity is U = V + s, V
     the physical (P2) velocity, s a fast relaxation of the parametrisation toward where the
@@ -630,7 +626,7 @@ class SlavedSlip:
     def directions(self, x, q=None, G=None):
         """(Sc (nfree, 2N), constraint gradients (nfree, k))."""
         Sf, C = self.frame(x, q, G)
-        return Sf @ _null_combinations(Sf, C), C
+        return Sf @ null_combinations(Sf, C), C
 
     def frame(self, x, q=None, G=None):
         """(Sf (nfree, 2N + k), C (nfree, k)): the reparametrisation directions and the
@@ -717,7 +713,7 @@ class SlavedSlip:
         +3.3e-4 with this term (64 elements: -10.1, -9.7 against -8.3e-5, +4.3e-6; the relaxed
         end state -0.24, -0.16 against -9.0e-5, +2.7e-6). Without ``HC`` the sum
         sum_k mu_k Hess C_k is assembled at once from the jet ``q``. With ``parts`` returns
-        (that, mu, g_L on the free DOFs)."""
+        (that, mu, g_L on the free DOFs, sum_k mu_k Hess C_k)."""
         fr = self.curve.free
         k = C.shape[1]
         ns = Sf.shape[1] - k
@@ -731,7 +727,7 @@ class SlavedSlip:
         Hmu = (self._constraint_hessian_sum(self.curve.jet(x) if q is None else q, mu)
                if HC is None else sum(m * h for m, h in zip(mu, HC)))
         Kc = 0.5 * (G + G.T) - Sf.T @ (Hmu @ Sf)
-        return (Kc, mu, gL[fr]) if parts else Kc
+        return (Kc, mu, gL[fr], Hmu) if parts else Kc
 
     def _stiffness(self, x, q=None, G=None, spacing=None):
         """(Sc, dE/dx on the free DOFs, dF/dx . Sc, K): the slip's directions, gradients and
@@ -739,7 +735,7 @@ class SlavedSlip:
         the constrained reparametrisations with ``curvature``, :meth:`_curvature`)."""
         q = self.curve.jet(x) if q is None else q
         Sf, C = self.frame(x, q, G)
-        N = _null_combinations(Sf, C)
+        N = null_combinations(Sf, C)
         Sc = Sf @ N
         gE, g, H = self._derivatives(x, q, spacing)
         K = Sc.T @ H @ Sc
@@ -759,8 +755,6 @@ class SlavedSlip:
     def convex_spacing(self, x, weights=SLAVED_CONVEX_SPACINGS) -> tuple[float, list]:
         """(the first spacing weight in ``weights`` whose slip Hessian K at x is positive
         definite, else the last; [(weight, smallest eigenvalue of K)] of those tried)."""
-        from vesicle_common.slip import convex_weight
-
         return convex_weight(weights, lambda w: self._stiffness(x, spacing=w)[3])
 
     def __call__(self, x, q=None, G=None, time=None, pole_stiffness=None):
@@ -814,14 +808,14 @@ class SlavedSlip:
         fr, curve, tab = self.curve.free, self.curve, self.op.tab
         q = curve.jet(x) if q is None else q
         Sf, C = self.frame(x, q)
-        N = _null_combinations(Sf, C)
+        N = null_combinations(Sf, C)
         Sc = Sf @ N
 
         gE, g, H = self._derivatives(x, q)
         HC = self._constraint_hessians(q)
         Kf = Sf.T @ H @ Sf
         if self.curvature:
-            Kc, mu, gL = self._curvature(x, Sf, C, g, HC, parts=True)
+            Kc, mu, gL, Hmu = self._curvature(x, Sf, C, g, HC, parts=True)
             Kf = Kf + Kc
         K = N.T @ Kf @ N
         K = 0.5 * (K + K.T)
@@ -894,15 +888,16 @@ class SlavedSlip:
         dSp[pr] = dSc[pr]
         r1 = -(dSw + Sf.T @ (H / t + dHs + Hnu) + Sf.T @ (H @ dSc) + b * (Sf.T @ dSp))
         if self.curvature:
-            r1 -= self._curvature_derivative(x, Sf, C, H, HC, mu, gL, c, sv, dSc, dcomp, dframe,
-                                             es)
+            r1 -= self._curvature_derivative(x, Sf, C, H, HC, mu, gL, Hmu, c, sv, dSc, dcomp,
+                                             dframe, es)
         r2 = -(dCs + C.T @ dSc)
         dsol = sla.lu_solve(lu, np.vstack([r1, r2]), check_finite=False)
         s = np.zeros(curve.ndof)
         s[fr] = sv
         return s, -0.5 * float(gE @ sv), dSc + Sf @ dsol[:p]
 
-    def _curvature_derivative(self, x, Sf, C, H, HC, mu, gL, c, sv, dSc, dcomp, dframe, es):
+    def _curvature_derivative(self, x, Sf, C, H, HC, mu, gL, Hmu, c, sv, dSc, dcomp, dframe,
+                              es):
         """d(Kc c)/dx (p, nfree) at fixed c, Kc = :meth:`_curvature` = (G + G^T) / 2 - Sf^T
         (sum_k mu_k Hess C_k) Sf with G c = [S(s)^T g_L; 0] and G^T c = Sf^T Bc^T g_L (s = Sf c,
         Bc = d(S(x) c_r)/dx, constant): through s (dSc), g_L = g - C mu (d g_L = H_L - C dmu,
@@ -913,7 +908,6 @@ class SlavedSlip:
         k, p = C.shape[1], Sf.shape[1]
         ns = p - k
         R = Sf[:, ns:]
-        Hmu = sum(m * h for m, h in zip(mu, HC))
         HL = H - Hmu
         dRg = np.zeros((k, fr.size))
         for i, dz in enumerate(dcomp):  # the rigid z shift (translation) is constant
@@ -933,9 +927,8 @@ class SlavedSlip:
         xp, xm = x.copy(), x.copy()
         xp[fr] += es * sv
         xm[fr] -= es * sv
-        hp = self._constraint_hessians(curve.jet(xp))
-        hm = self._constraint_hessians(curve.jet(xm))
-        dHmu = sum(m * (a - b) for m, a, b in zip(mu, hp, hm)) / (2.0 * es)
+        dHmu = (self._constraint_hessian_sum(curve.jet(xp), mu)
+                - self._constraint_hessian_sum(curve.jet(xm), mu)) / (2.0 * es)
         HCs = np.column_stack([h @ sv for h in HC])
         dc = dframe(Hmu @ sv) + Sf.T @ (HCs @ dmu + dHmu + Hmu @ dSc)
         return 0.5 * (da + db) - dc
@@ -1051,8 +1044,6 @@ class FemModel:
         if self.slaved and tuple(sc.physics.dissipation) == ("l2",):
             # the slip carries the parametrisation; the artificial tangential friction only
             # pulls the nodes off its fixed point (vesicle_common.slip.SLAVED_L2_TANGENTIAL)
-            from vesicle_common.slip import SLAVED_L2_TANGENTIAL
-
             visc["mu_tilde"] = SLAVED_L2_TANGENTIAL * visc["mu_hat"]
         self.flow = Flow(dissipation=tuple(sc.physics.dissipation), c0=self.c0,
                          volume=self.volume, **visc,

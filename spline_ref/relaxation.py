@@ -55,6 +55,7 @@ from threadpoolctl import threadpool_limits
 
 from vesicle_common import driver
 from vesicle_common.scenes import Scene, load
+from vesicle_common.slip import SLAVED_L2_TANGENTIAL, convex_weight, null_combinations
 
 from . import dynamics as Dy
 from . import functionals as F
@@ -411,13 +412,6 @@ def reparametrisation_directions(basis: SplineBasis, P, geom: Geometry | None = 
 _PROJECTORS: dict = {}
 
 
-def _combinations(Sf, C) -> np.ndarray:
-    """Orthonormal N with C^T Sf N = 0: the slip's directions Sc = Sf N (SlavedSlip)."""
-    from scipy.linalg import null_space
-
-    return null_space(C.T @ Sf, rcond=1e-13)
-
-
 def _pole_projector(basis: SplineBasis) -> np.ndarray:
     """(2n, 2n) T (T^T M T)^-1 T^T, M = ∫ N_i N_k du on both coordinates, T the pole map
     without the translation pin: load vector -> L2 projection (once per basis; M does not
@@ -463,7 +457,7 @@ class SlavedSlip:
         """(2n, k) Sc at P: directions with dS/dP . s = 0 (dV/dP . s = 0, d(int z dS)/dP . s
         = 0) exactly."""
         Sf, C, _ = self.frame(P, geom)
-        return Sf @ _combinations(Sf, C)
+        return Sf @ null_combinations(Sf, C)
 
     def frame(self, P, geom: Geometry | None = None):
         """(Sf, C, constraints): Sf (2n, n - 2 + k) the reparametrisation directions and the
@@ -556,7 +550,7 @@ class SlavedSlip:
         inverse (:meth:`_inverse`), Sc = Sf N."""
         g = Geometry(self.basis, P) if geom is None else geom
         Sf, C, funcs = self.frame(P, g)
-        N = _combinations(Sf, C)
+        N = null_combinations(Sf, C)
         Sc = Sf @ N
         gE, gF, H = self._derivatives(g, gradient)
         Kp = self._inverse(Sc.T @ H @ Sc)
@@ -576,8 +570,6 @@ class SlavedSlip:
     def convex_spacing(self, P, weights=SLAVED_CONVEX_SPACINGS) -> tuple[float, list]:
         """(the first weight in ``weights`` whose K at P is positive definite, else the last;
         [(weight, smallest eigenvalue of K)] of those tried)."""
-        from vesicle_common.slip import convex_weight
-
         return convex_weight(weights, lambda w: self.stiffness(P, spacing=w)[3])
 
     def __call__(self, P, geom=None, gradient=None, time=None):
@@ -688,8 +680,6 @@ class SplineModel:
     def _slave(self, names, P0):
         """Set up the slaved slip (SplineModel(slip=True)) and slave the initial state. An L2
         flow (no tension) gets the tangential friction SLAVED_L2_TANGENTIAL mu_hat."""
-        from vesicle_common.slip import SLAVED_L2_TANGENTIAL
-
         self.kw["coarsen"] = 1
         if names == ("l2",):
             self.kw["mu_tilde"] = SLAVED_L2_TANGENTIAL * self.kw["mu_hat"]

@@ -1,6 +1,6 @@
 """What both solvers' slaved parametrisations share (spline_ref.relaxation.SlavedSlip,
-membrane_fem.relaxation.SlavedSlip): the choice of the slip's spacing weight, and the
-tangential friction of a slaved L2 flow."""
+membrane_fem.relaxation.SlavedSlip): the slip's directions as combinations of its frame, the
+choice of the slip's spacing weight, and the tangential friction of a slaved L2 flow."""
 from __future__ import annotations
 
 from typing import Callable, Iterable
@@ -13,6 +13,14 @@ import numpy as np
 #: parametrisation; the friction's tangential velocity only pulls the nodes off the slip's fixed
 #: point (a tug of war: at rest V = -s, W = -W_slip), by an amount that falls as 1 / mu_tilde
 SLAVED_L2_TANGENTIAL = 1e3
+
+
+def null_combinations(Sf, C) -> np.ndarray:
+    """Orthonormal N with C^T Sf N = 0: the slip's directions Sc = Sf N, the frame's columns Sf
+    combined so that the constraints with gradients C hold to first order."""
+    from scipy.linalg import null_space
+
+    return null_space(C.T @ Sf, rcond=1e-13)
 
 
 def convex_weight(weights: Iterable[float], stiffness: Callable[[float], np.ndarray]

@@ -8,8 +8,8 @@ import pytest
 from membrane_fem import functionals as fn
 from membrane_fem.dynamics import Flow, FlowOperator
 from membrane_fem.geometry import HermiteCurve, make_nodes
-from membrane_fem.relaxation import (SlavedSlip, _null_combinations,
-                                     reparametrisation_directions)
+from membrane_fem.relaxation import SlavedSlip, reparametrisation_directions
+from vesicle_common.slip import null_combinations
 
 
 def _mode_shape(elements, skew=0.0):
@@ -45,7 +45,7 @@ def test_curvature_is_the_second_derivative_along_the_constrained_path(volume):
     fr = curve.free
     q = curve.jet(x)
     Sf, C = sl.frame(x, q)
-    N = _null_combinations(Sf, C)
+    N = null_combinations(Sf, C)
     k = C.shape[1]
     ns = Sf.shape[1] - k
     gE, g, H = sl._derivatives(x, q)
