@@ -47,6 +47,15 @@ class Tabulation:
     def vector(self, G: np.ndarray) -> np.ndarray:
         return self.scatter_vector(self.local_vectors(G))
 
+    def vector_extended(self, G: np.ndarray) -> np.ndarray:
+        """:meth:`vector` with the element integrals and their sum into the DOFs carried in
+        ``G``'s precision (np.longdouble for :func:`membrane_fem.dynamics.energy_gradient`;
+        ``np.bincount`` would round its weights to float64)."""
+        loc = self.local_vectors(G)
+        out = np.zeros(self.ndof, dtype=loc.dtype)
+        np.add.at(out, self.dofs.ravel(), loc.ravel())
+        return out
+
     def scatter_vector(self, loc: np.ndarray) -> np.ndarray:
         """(ndof,) sum of the element vectors loc (8, nelems)."""
         return np.bincount(self.dofs.ravel(), weights=loc.ravel(), minlength=self.ndof)

@@ -225,9 +225,10 @@ class FlowOperator:
         return np.hstack(cols), names
 
     def force(self, x: np.ndarray, q=None) -> np.ndarray:
-        """-dE/dx (ndof,), E = (1/2) int (H - c0)^2 dS."""
-        q = self.curve.jet(x) if q is None else q
-        return -self.tab.vector(fn.energy_density(fn.Jet1.variables(q), c0=self.flow.c0).g)
+        """-dE/dx (ndof,), E = (1/2) int (H - c0)^2 dS, in extended precision from x
+        (:func:`energy_gradient`; ``q`` is not used: a float64 jet would bring the rounding
+        back)."""
+        return -energy_gradient(self.tab, x, self.flow.c0)
 
     def velocity(self, x: np.ndarray):
         """(xdot (ndof,), multipliers (m,), W) of the constrained flow at x."""
@@ -319,6 +320,26 @@ class FlowOperator:
         rows = np.vstack(rows)
         dsol = solve(np.vstack([-A[np.ix_(fr, fr)], -rows[:, fr]]))
         return xdot, lam, W, dsol[:n]
+
+
+def energy_gradient(tab, x: np.ndarray, c0: float) -> np.ndarray:
+    """dE/dx (ndof,) of E = (1/2) int (H - c0)^2 dS, the jet, the density's gradient and the
+    assembly carried in np.longdouble, rounded to float64 at the end.
+
+    Why: each DOF's force is a sum of element integrals against basis second derivatives
+    (~1/h^2) that cancel to O(1), so its float64 rounding grows as the elements shrink, and the
+    KKT solve amplifies it into the velocity. Measured (stomatocyte-membrane, 96 elements, P2 +
+    slaved slip, t = 0.25 s, the neck's elements 0.003 long in u; rounding = the symmetric
+    second difference f(y + d) + f(y - d) - 2 f(y), |d| = 1e-15 .. 1e-11): force 1e-9 of |f|
+    0.34 in float64, 5e-13 here; velocity 1.3e-5 of |V| 2.4 -> 4e-9; the slaved slip (whose
+    gradient this also is) 5e-7 -> 1e-9. For 1.1 ms against 0.2 ms per force (the velocity
+    takes 39 ms). It did not cause that run's small steps (that was the simplified Newton:
+    vesicle_common.integrators.Radau, "Full Newton"). Where np.longdouble is float64 (Windows,
+    macOS on ARM) this is the float64 gradient."""
+    xe = np.asarray(x, dtype=np.longdouble)
+    q = tab.curve.jet(xe)
+    g = fn.energy_density(fn.Jet1.variables(q), c0=c0).g
+    return np.asarray(tab.vector_extended(g), dtype=float)
 
 
 def coefficient_derivative(coefficients, q: np.ndarray, qv: np.ndarray,
