@@ -199,7 +199,7 @@ from numpy.polynomial import legendre
 from threadpoolctl import threadpool_limits
 
 from membrane_fem import functionals as fn
-from membrane_fem.dynamics import Flow, FlowOperator
+from membrane_fem.dynamics import Flow, FlowOperator, energy_gradient
 from membrane_fem.geometry import HermiteCurve, make_nodes
 from membrane_fem.statics import classify, shape_metrics
 from vesicle_common import driver
@@ -663,7 +663,8 @@ class SlavedSlip:
         spacing = self.spacing if spacing is None else spacing
         q = curve.jet(x) if q is None else q
         e = fn.energy_density(Jet2.variables(q), c0=op.flow.c0)
-        gE = op.tab.vector(e.g)
+        # the gradient in extended precision, as the flow's force (dynamics.energy_gradient)
+        gE = energy_gradient(op.tab, x, op.flow.c0)
         g, H = gE, op.tab.matrix(e.h)
         if spacing:
             _, gs, Hs, gL = fn.spacing_penalty(curve, x, tab=op.tab)
@@ -1014,6 +1015,10 @@ class FemModel:
     solver = "fem"
     #: the slaved slip is a reparametrisation: a larger share of the dissipation fails the run
     slip_share_limit = driver.SLIP_SHARE_LIMIT
+    #: Radau's full-Newton fallback (vesicle_common.integrators.Radau, "Full Newton"): on the
+    #: material mesh the stiffness of the small elements moves with the nodes, and at 96
+    #: elements the simplified iteration limited the stomatocyte's steps to ~2e-3 s
+    full_newton = True
 
     def __init__(self, sc: Scene, elements: int | None = None, pressure: str | None = None,
                  mesh_time="default", force: str = "full"):
@@ -1101,7 +1106,12 @@ class FemModel:
     def velocity_slip(self, y):
         """(ydot, W, W_slip): the DOF velocity, the physical dissipation potential and the
         slaved slip's share of -dE/dt / 2 (None without the slip; the driver integrates it
-        as a second quadrature, :mod:`vesicle_common.driver`)."""
+        as a second quadrature, :mod:`vesicle_common.driver`). Overflow on a diverging Newton
+        iterate is not warned about: it ends in the FloatingPointError below."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self._velocity_slip(y)
+
+    def _velocity_slip(self, y):
         x = self.x(y)
         xdot, _, W = self.op.velocity(x)
         W_slip = None
@@ -1144,13 +1154,16 @@ class FemModel:
         differences to their own noise (tests/membrane_fem/test_jacobian.py)."""
         if not self.has_jacobian:
             return None
-        x = self.x(y)
-        J = self.op.linearisation(x)[3]
-        if self.slip is not None:
-            Js = self.slip.linearisation(x)[2]
-            if Js is None:
-                return None
-            J = J + Js
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging full-Newton iterate
+            x = self.x(y)
+            J = self.op.linearisation(x)[3]
+            if self.slip is not None:
+                Js = self.slip.linearisation(x)[2]
+                if Js is None:
+                    return None
+                J = J + Js
+        if not np.all(np.isfinite(J)):
+            raise FloatingPointError("non-finite Jacobian")
         return J
 
     def project(self, y):
