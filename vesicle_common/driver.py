@@ -480,6 +480,10 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
         status, message, resumed = None, "", 0
         if ck_path is not None and ck_path.exists():
             ck_path.unlink()  # a fresh run: an old checkpoint must not be resumed by mistake
+    if jac is not None and getattr(model, "full_newton", False) and hasattr(solver, "full_newton"):
+        # Radau's Newton with the stage Jacobians where the simplified one fails (the model
+        # says its stiff part varies across a step: vesicle_common.integrators.Radau)
+        solver.full_newton = True
 
     def snapshot():
         return (solver.get_state(), {k: len(v) for k, v in tr.items()}, len(proj.drift))
@@ -723,6 +727,8 @@ def _analyse(summary, model, sc, tr, proj, solver, wall0, resumed):
         "steps": solver.nsteps, "rejected": solver.nrejected, "nfev": solver.nfev,
         "njev": solver.njev, "njev_differences": solver.njev_differences,
         "newton_model_errors": solver.nstage_errors,
+        "full_newton_steps": getattr(solver, "nfull", None) if getattr(solver, "full_newton", False)
+        else None,
         "outputs": int(T.size), "resumed": resumed,
         "energy_identity_error": per, "energy_identity_intervals": nint,
         "energy_identity_error_cumulative": cum,

@@ -185,14 +185,15 @@ class Integrator:
         self.nfev += 1
         return np.asarray(self.fun(t, y), dtype=float)
 
-    def model_jacobian(self, t, y, rows: int):
+    def model_jacobian(self, t, y, rows: int, fallback: bool = True):
         """(rows, m) Jacobian from ``jac`` (zero quadrature rows), or None: none given, or it
-        returned None at y (counted in ``njev_differences``)."""
+        returned None at y (counted in ``njev_differences`` when the caller then takes
+        differences, ``fallback``)."""
         if self.jac is None:
             return None
         Jm = self.jac(t, y)
         if Jm is None:
-            self.njev_differences += 1
+            self.njev_differences += int(fallback)
             return None
         m = y.size - self.quadrature
         J = np.zeros((rows, m))
@@ -600,6 +601,21 @@ class Radau(Integrator):
     has median 0.67 at the steps it allows (the adaptive mesh velocity's nonlinearity,
     spline_ref.relaxation.mesh_velocity). Hairer's RADAU5 keeps no such memory (it only
     forbids an increase right after a rejection) and halves h at once with a fresh Jacobian.
+
+    Full Newton (``full_newton``, off by default; the driver turns it on for a model whose
+    ``full_newton`` is true and whose Jacobian is its own). Simplified Newton holds one J for
+    all three stages; where the stiff part of f changes across the step the iteration stalls
+    or diverges at a step the error would allow, whatever J is chosen. Then, before the step is
+    halved, Newton is rerun with each stage's own Jacobian J_j = J(y + Z_j), re-evaluated at
+    every iterate (the 3n x 3n matrix I - h [a_ij J_j], dense LU), and the following
+    ``full_newton_hold`` steps start with it (then the simplified iteration is tried again).
+    Measured (FEM stomatocyte-membrane, 96 elements, P2 + slaved slip, t = 0.27 s; scaled
+    corrections from Z = 0): simplified Newton contracts slowly at h = 4e-3 (0.5 per iteration
+    after the third) and diverges at 8e-3, also with J at the last or middle stage, or a
+    central-difference J; the run's steps stayed at 1.4e-3 - 2.8e-3, every growth past that
+    ending in a Newton failure; with the stage Jacobians Newton converges quadratically in 4 - 5
+    iterations at h = 4e-3 ... 5e-2. One iteration costs 3 f (0.08 s), 3 J (0.36 s) and the LU
+    (0.16 s) there, against 3 f for a simplified one.
     """
 
     order = 5
@@ -654,6 +670,16 @@ class Radau(Integrator):
     newton_cap_growth = 1.05
     #: the current cap (inf: none; a state without it: none)
     _newton_cap = np.inf
+    #: full Newton with the stage Jacobians after a simplified failure (class docstring);
+    #: needs the model's Jacobian (``jac``)
+    full_newton = False
+    full_newton_maxiter = 8
+    #: steps that start with full Newton after it succeeded where the simplified one failed
+    full_newton_hold = 20
+    #: of those, the ones left (a state without it: none)
+    _full_left = 0
+    #: steps taken with full Newton (a state without it: none)
+    nfull = 0
 
     def __init__(self, *args, **kwargs):
         self.J = None
@@ -750,6 +776,48 @@ class Radau(Integrator):
             old = norm
         return False, Z
 
+    def _newton_full(self, t, y, h, scale):
+        """Newton on the stage equations with each stage's Jacobian at the current iterate
+        (class docstring, "Full Newton"); the "simple" stop. (ok, Z, J at the last stage's
+        last iterate or None)."""
+        n = y.size
+        m = n - self.quadrature
+        Z = self._guess(h) if self.use_guess else None
+        Z = np.zeros((3, n)) if Z is None else Z
+        scale = scale[:m]
+        J3 = None
+        for k in range(self.full_newton_maxiter):
+            try:
+                Fz = np.array([self.eval(t + c * h, y + z) for c, z in zip(self.C, Z)])
+                Js = [self.model_jacobian(t + c * h, y + z, n, fallback=False)
+                      for c, z in zip(self.C, Z)]
+            except STAGE_ERRORS:
+                self.nstage_errors += 1
+                return False, Z, None
+            if any(J is None for J in Js) or not np.all(np.isfinite(Fz)):
+                return False, Z, None
+            self.njev += 3
+            M = np.eye(3 * m)
+            for i in range(3):
+                for j in range(3):
+                    M[i * m:(i + 1) * m, j * m:(j + 1) * m] -= h * self.A[i, j] * Js[j][:m]
+            res = h * (self.A @ Fz) - Z
+            try:
+                dZ = np.linalg.solve(M, res[:, :m].ravel()).reshape(3, m)
+            except np.linalg.LinAlgError:
+                return False, Z, None
+            Z = Z.copy()
+            Z[:, :m] += dZ
+            if m < n:
+                Z[:, m:] = h * (self.A @ Fz[:, m:])
+            if not np.all(np.isfinite(Z)):
+                return False, Z, None
+            J3 = Js[2]
+            self.newton_iterations = k + 1
+            if rms_norm(dZ, scale) <= self.newton_tol:
+                return True, Z, J3
+        return False, Z, None
+
     def _estimate(self, M, h, f0, Z):
         """The embedded error estimate (class docstring) with f0 for f(t, y): the main rows
         (I - h g J)^-1 g (h f0 + e . Z) (M: LU of I - h g J), then the quadrature rows if they
@@ -766,13 +834,25 @@ class Radau(Integrator):
         if self.J is None or self._stale:
             self._jacobian(t, y)
             self._stale = False
-        ok, Z = self._newton(t, y, h, scale)
-        fresh = False
-        if not ok and self.njev and not getattr(self, "_fresh", False):
-            self._jacobian(t, y)
-            fresh = True
+        J_next = None
+        full = self.full_newton and self.adaptive and self.jac is not None
+        if full and self._full_left > 0:  # the hold after a full-Newton rescue
+            ok, Z, J_next = self._newton_full(t, y, h, scale)
+            self._full_left = self._full_left - 1 if ok else 0
+        else:
             ok, Z = self._newton(t, y, h, scale)
-        self._fresh = fresh
+            fresh = False
+            if not ok and self.njev and not getattr(self, "_fresh", False):
+                self._jacobian(t, y)
+                fresh = True
+                ok, Z = self._newton(t, y, h, scale)
+            self._fresh = fresh
+            if not ok and full:
+                ok, Z, J_next = self._newton_full(t, y, h, scale)
+                if ok:
+                    self._full_left = self.full_newton_hold
+        if ok and J_next is not None:
+            self.nfull += 1
         if not ok:
             if not self.adaptive:
                 return False, t, y, None, f"Newton did not converge at t = {t + h}"
@@ -808,6 +888,10 @@ class Radau(Integrator):
             h_next = min(h_next, self._newton_cap)
         self.f = self.eval(t + h, y_new)
         self.Z_prev = (Z, h)
+        if J_next is not None:  # J at the last stage's last iterate: nearly J(y_new)
+            J = np.zeros_like(self.J)
+            J[:, :J_next.shape[1]] = J_next
+            self.J = J
         rate = getattr(self, "newton_rate", None)
         if (self.refresh_rate is not None and rate is not None and rate > self.refresh_rate
                 and self.newton_iterations > self.refresh_min_iterations):

@@ -210,6 +210,8 @@ def test_a_run_with_the_model_jacobian_matches_differences(tmp_path):
     assert a["status"] == b["status"] == "finished"
     assert a["jacobian"] == "model" and b["jacobian"] == "differences"
     assert a["njev_differences"] == 0
+    # the full-Newton fallback is on with the model's Jacobian only (FemModel.full_newton)
+    assert isinstance(a["full_newton_steps"], int) and b["full_newton_steps"] is None
     ea = np.load(tmp_path / "model" / "trajectory.npz")["e"]
     eb = np.load(tmp_path / "differences" / "trajectory.npz")["e"]
     assert np.abs(ea - eb).max() < 1e-8 * np.abs(eb).max()
