@@ -176,8 +176,10 @@ def test_the_free_stomatocyte_pairs_the_fems_slaved_l2_flow_with_the_splines_own
                                                       "fem_pressure": "+slaved+convex+straight"}
     assert cc.spline_settings("stomatocyte-l2-free") == {"spline_slip": False}
     assert ("stomatocyte-l2-free", 48, 24) in cc.FULL_PAIRS
-    # the pair that meets every target (measured, FULL_PAIRS' record)
-    assert ("stomatocyte-l2", 128, 96) in cc.FULL_PAIRS
+    # the pairs that meet every target (measured, FULL_PAIRS' record)
+    for name in ("stomatocyte-l2", "stomatocyte-membrane", "stomatocyte-stokes",
+                 "stomatocyte-membrane-stokes"):
+        assert (name, 128, 96) in cc.FULL_PAIRS
     # every shipped scene has a pair above its own resolution, but the crawling
     # stomatocyte-membrane-free (FULL_MAX_WALL)
     paired = {p[0] for p in cc.FULL_PAIRS}

@@ -256,13 +256,28 @@ FEM_STRAIGHT_SCENES = ("stomatocyte-l2", "stomatocyte-l2-free")
 #: (was 246 s); pear-stokes 1.3e-6 / 3.9e-9 / 4.1e-6 R0, 296 s (was 631 s);
 #: pear-membrane-stokes 1.3e-6 / 3.9e-9 / 4.1e-6 R0, 317 s (was 660 s); FEM identities 8.9e-10,
 #: 4.6e-10, 3.1e-9 and 2.9e-9.
+#: The FEM at 96 elements (measured 2026-12-25): its steps were held at 1e-3 - 3e-3 s not by
+#: the stiffness nor the Jacobian's accuracy but by the simplified Newton iteration, whose one
+#: Jacobian misses how the neck's stiffness moves across a step; with Radau's full-Newton
+#: fallback (vesicle_common.integrators.Radau, FemModel.full_newton) stomatocyte-membrane runs
+#: in 296 s (214 steps, 149 of them with the stage Jacobians) and the three stomatocytes meet
+#: every target at 128 spans / 96 elements, through run_case (P2+slaved+convex; tau / e /
+#: shapes max (aligned), spline / FEM wall, the two beside each other): stomatocyte-membrane
+#: 5.3e-5 / 7.9e-10 / 1.3e-7 (1.2e-7) R0, 50 / 282 s; stomatocyte-stokes 5.5e-7 / 7.9e-10 /
+#: 3.1e-7 (2.7e-7), 394 / 627 s; stomatocyte-membrane-stokes 4.5e-6 / 7.9e-10 / 1.7e-7
+#: (1.3e-7), 222 / 581 s; identities per body interval 1.8e-9 to 8.5e-9. The FEM's fitted
+#: stomatocyte-membrane tau_E converges 0.0248318 / 0.0245813 / 0.0245100 s at 48 / 64 / 96
+#: elements (1.3e-2 / 3.0e-3 / 9.8e-5 from the spline's 128 spans); its 3.5e-8 energy offset
+#: at 64 was resolution (7.9e-10 at 96).
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
               ("pear-membrane-free", 48, 48), ("pear-stokes", 48, 48),
               ("pear-membrane-stokes", 48, 48), ("stomatocyte-l2", 48, 48),
               ("stomatocyte-l2", 128, 96),
               ("stomatocyte-membrane", 48, 48), ("stomatocyte-stokes", 48, 48),
-              ("stomatocyte-membrane-stokes", 48, 48), ("stomatocyte-l2-free", 48, 24))
+              ("stomatocyte-membrane-stokes", 48, 48), ("stomatocyte-membrane", 128, 96),
+              ("stomatocyte-stokes", 128, 96), ("stomatocyte-membrane-stokes", 128, 96),
+              ("stomatocyte-l2-free", 48, 24))
 #: the wall limit of every "full" scene run, in place of the scene's own. It bounds the cost of
 #: ``--full``: it was 7200 s, and stomatocyte-membrane-free, which crawls in both solvers (spline
 #: at 24 spans: from t = 1.90 s steps of 1e-6 to 5e-6 s with two rejections per accepted step;
