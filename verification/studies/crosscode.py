@@ -158,7 +158,11 @@ FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
 #: 1273 s with every target met; which of the two (the Hessian or the weight) slows it is not
 #: separated. With "+straight" the pair meets every target again (re-measured 2026-12-25 after
 #: the change, run_case 128/96: tau 4.8e-6, e 7.9e-10, shapes 9.9e-7 R0, 5.4e-7 aligned; 88 /
-#: 1122 s). stomatocyte-l2-free: its retraction was measured with the straight one only
+#: 1122 s). With Radau's full-Newton fallback (2026-12-25) both finish: the straight one in
+#: 227 s (tau 4.9e-6, e 7.9e-10, shapes 9.9e-7 R0), the curved one in 491 s under heavier load
+#: (tau 5.1e-6, e 7.9e-10, shapes 1.9e-7 R0); its crawl was the simplified Newton's, not the
+#: Hessian's. The straight one stays, the faster of the two as measured.
+#: stomatocyte-l2-free: its retraction was measured with the straight one only
 FEM_STRAIGHT_SCENES = ("stomatocyte-l2", "stomatocyte-l2-free")
 #: full: these pairs too (besides every shipped scene at its own resolution), each solver's
 #: run with the wall limit set to FULL_MAX_WALL s. The stomatocytes since the spline's regraded
