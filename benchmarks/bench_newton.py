@@ -10,7 +10,9 @@ each the steps, rejected attempts, f and Jacobian evaluations, the steps taken w
 the last step, e at the end and the wall time, then the wall ratio. The two ends must agree to
 the integrator's tolerance (their difference is printed). Measured at 96 elements (2026-12-25,
 the whole run): simplified alone 2348 steps to t = 0.16 s in 1842 s, stopped; with the fallback
-the run ends at t = 0.6 s in 296 s.
+the run ends at t = 0.6 s in 296 s. This benchmark's default (96 elements to 0.05 s, beside
+other runs): simplified 461 steps, 35 rejected, 13408 f, 700 s; fallback 113 steps (75 with
+full Newton), 8 rejected, 1506 f, 529 J, 140 s; ratio 5.0, e apart by 7.5e-15.
 """
 from __future__ import annotations
 
