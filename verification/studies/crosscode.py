@@ -272,7 +272,14 @@ FEM_STRAIGHT_SCENES = ("stomatocyte-l2", "stomatocyte-l2-free")
 #: (1.3e-7), 222 / 581 s; identities per body interval 1.8e-9 to 8.5e-9. The FEM's fitted
 #: stomatocyte-membrane tau_E converges 0.0248318 / 0.0245813 / 0.0245100 s at 48 / 64 / 96
 #: elements (1.3e-2 / 3.0e-3 / 9.8e-5 from the spline's 128 spans); its 3.5e-8 energy offset
-#: at 64 was resolution (7.9e-10 at 96).
+#: at 64 was resolution (7.9e-10 at 96). But not monotonically: at 128 elements (FEM alone,
+#: energy_tol 1e-12, 812 s) it fits 0.0245343 s (1.1e-3 long) and ends 1.7e-9 above the
+#: spline's e (96: 7.9e-10), with "+fastpoles" the same (1.7e-9). Its excess energy follows
+#: the spline 128's to 1e-4 until t = 0.2 s and then decays more slowly (ratio 1.0099 at
+#: 0.35 s, 96 elements 1.0009), and its slip's dissipation W_slip falls only 0.55x per 0.05 s
+#: at the end (1.6e-10 -> 1.4e-11; 96: 3.7e-11 -> 2.0e-12; the physical W 7.7x): a slow
+#: parametrisation mode feeds the fit window's tail, 4x stronger at 128 than at 96, so the
+#: 96-element agreement is not yet a converged one.
 FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 48),
               ("oblate-membrane", 48, 48), ("pear-membrane", 48, 48),
               ("pear-membrane-free", 48, 48), ("pear-stokes", 48, 48),
