@@ -274,7 +274,11 @@ FEM_STRAIGHT_SCENES = ("stomatocyte-l2", "stomatocyte-l2-free")
 #: elements (1.3e-2 / 3.0e-3 / 9.8e-5 from the spline's 128 spans); its 3.5e-8 energy offset
 #: at 64 was resolution (7.9e-10 at 96). But not monotonically: at 128 elements (FEM alone,
 #: energy_tol 1e-12, 812 s) it fits 0.0245343 s (1.1e-3 long) and ends 1.7e-9 above the
-#: spline's e (96: 7.9e-10), with "+fastpoles" the same (1.7e-9). Its excess energy follows
+#: spline's e (96: 7.9e-10); with "+fastpoles" (the flow's pole stiffness 1e-8) it ends at the
+#: same e but fits 0.0245112 s (1.5e-4 long; 588 s, identity 9.6e-10 against 8.7e-9), though
+#: the two excesses over their own ends differ by 0.86 % at most in the fit window (at its last
+#: point, t = 0.35 s, excess 7e-9; 6e-11 of e): that much of the tail moves tau_E by 9.4e-4.
+#: Without it its excess energy follows
 #: the spline 128's to 1e-4 until t = 0.2 s and then decays more slowly (ratio 1.0099 at
 #: 0.35 s, 96 elements 1.0009), and its slip's dissipation W_slip falls only 0.55x per 0.05 s
 #: at the end (1.6e-10 -> 1.4e-11; 96: 3.7e-11 -> 2.0e-12; the physical W 7.7x): a slow
