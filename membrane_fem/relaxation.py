@@ -1017,7 +1017,7 @@ class FemModel:
     slip_share_limit = driver.SLIP_SHARE_LIMIT
     #: Radau's full-Newton fallback (vesicle_common.integrators.Radau, "Full Newton"): on the
     #: material mesh the stiffness of the small elements moves with the nodes, and at 96
-    #: elements the simplified iteration limited the stomatocyte's steps to ~2e-3 s
+    #: elements the simplified iteration limited the stomatocyte's steps to ~2e-3 tau (1e-4 s)
     full_newton = True
 
     def __init__(self, sc: Scene, elements: int | None = None, pressure: str | None = None,

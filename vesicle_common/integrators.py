@@ -609,8 +609,8 @@ class Radau(Integrator):
     halved, Newton is rerun with each stage's own Jacobian J_j = J(y + Z_j), re-evaluated at
     every iterate (the 3n x 3n matrix I - h [a_ij J_j], dense LU), and the following
     ``full_newton_hold`` steps start with it (then the simplified iteration is tried again).
-    Measured (FEM stomatocyte-membrane, 96 elements, P2 + slaved slip, t = 0.27 s; scaled
-    corrections from Z = 0): simplified Newton contracts slowly at h = 4e-3 (0.5 per iteration
+    Measured (FEM stomatocyte-membrane, 96 elements, P2 + slaved slip, t = 0.27 tau; t and h in
+    the driver's reduced time, tau = 0.05 s; scaled corrections from Z = 0): simplified Newton contracts slowly at h = 4e-3 (0.5 per iteration
     after the third) and diverges at 8e-3, also with J at the last or middle stage, or a
     central-difference J; the run's steps stayed at 1.4e-3 - 2.8e-3, every growth past that
     ending in a Newton failure; with the stage Jacobians Newton converges quadratically in 4 - 5

@@ -260,8 +260,9 @@ FEM_STRAIGHT_SCENES = ("stomatocyte-l2", "stomatocyte-l2-free")
 #: (was 246 s); pear-stokes 1.3e-6 / 3.9e-9 / 4.1e-6 R0, 296 s (was 631 s);
 #: pear-membrane-stokes 1.3e-6 / 3.9e-9 / 4.1e-6 R0, 317 s (was 660 s); FEM identities 8.9e-10,
 #: 4.6e-10, 3.1e-9 and 2.9e-9.
-#: The FEM at 96 elements (measured 2026-12-25): its steps were held at 1e-3 - 3e-3 s not by
-#: the stiffness nor the Jacobian's accuracy but by the simplified Newton iteration, whose one
+#: The FEM at 96 elements (measured 2026-12-25): its steps were held at 1e-3 - 3e-3 tau
+#: (5e-5 - 1.5e-4 s) not by the stiffness nor the Jacobian's accuracy but by the simplified
+#: Newton iteration, whose one
 #: Jacobian misses how the neck's stiffness moves across a step; with Radau's full-Newton
 #: fallback (vesicle_common.integrators.Radau, FemModel.full_newton) stomatocyte-membrane runs
 #: in 296 s (214 steps, 149 of them with the stage Jacobians) and the three stomatocytes meet
