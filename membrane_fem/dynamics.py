@@ -184,6 +184,7 @@ class FlowOperator:
             self.stokes = single_layer(curve)
         #: the local (pointwise) dissipations, assembled by jet-slot coefficients
         self._local = any(d in flow.dissipation for d in ("l2", "membrane"))
+        self._gradient = None  # (x, dE/dx) of the last energy_gradient call
 
     def damping(self, x: np.ndarray, q=None) -> np.ndarray:
         """D (ndof, ndof), dense."""
@@ -228,7 +229,18 @@ class FlowOperator:
         """-dE/dx (ndof,), E = (1/2) int (H - c0)^2 dS, in extended precision from x
         (:func:`energy_gradient`; ``q`` is not used: a float64 jet would bring the rounding
         back)."""
-        return -energy_gradient(self.tab, x, self.flow.c0)
+        return -self.energy_gradient(x)
+
+    def energy_gradient(self, x: np.ndarray) -> np.ndarray:
+        """dE/dx (ndof,) by :func:`energy_gradient`, kept for the last x (read-only): the flow's
+        force and the slaved slip's gradient are taken at the same state in each evaluation."""
+        kept = self._gradient
+        if kept is not None and np.array_equal(kept[0], x):
+            return kept[1]
+        g = energy_gradient(self.tab, x, self.flow.c0)
+        g.setflags(write=False)
+        self._gradient = (np.array(x, dtype=float), g)
+        return g
 
     def velocity(self, x: np.ndarray):
         """(xdot (ndof,), multipliers (m,), W) of the constrained flow at x."""

@@ -199,7 +199,7 @@ from numpy.polynomial import legendre
 from threadpoolctl import threadpool_limits
 
 from membrane_fem import functionals as fn
-from membrane_fem.dynamics import Flow, FlowOperator, energy_gradient
+from membrane_fem.dynamics import Flow, FlowOperator
 from membrane_fem.geometry import HermiteCurve, make_nodes
 from membrane_fem.statics import classify, shape_metrics
 from vesicle_common import driver
@@ -663,8 +663,8 @@ class SlavedSlip:
         spacing = self.spacing if spacing is None else spacing
         q = curve.jet(x) if q is None else q
         e = fn.energy_density(Jet2.variables(q), c0=op.flow.c0)
-        # the gradient in extended precision, as the flow's force (dynamics.energy_gradient)
-        gE = energy_gradient(op.tab, x, op.flow.c0)
+        # the gradient in extended precision, the flow's force's (dynamics.energy_gradient)
+        gE = op.energy_gradient(x)
         g, H = gE, op.tab.matrix(e.h)
         if spacing:
             _, gs, Hs, gL = fn.spacing_penalty(curve, x, tab=op.tab)

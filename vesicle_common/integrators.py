@@ -610,8 +610,8 @@ class Radau(Integrator):
     every iterate (the 3n x 3n matrix I - h [a_ij J_j], dense LU), and the following
     ``full_newton_hold`` steps start with it (then the simplified iteration is tried again).
     Measured (FEM stomatocyte-membrane, 96 elements, P2 + slaved slip, t = 0.27 tau; t and h in
-    the driver's reduced time, tau = 0.05 s; scaled corrections from Z = 0): simplified Newton contracts slowly at h = 4e-3 (0.5 per iteration
-    after the third) and diverges at 8e-3, also with J at the last or middle stage, or a
+    the driver's reduced time, tau = 0.05 s; scaled corrections from Z = 0): simplified Newton
+    contracts slowly at h = 4e-3 (0.5 per iteration after the third) and diverges at 8e-3, also with J at the last or middle stage, or a
     central-difference J; the run's steps stayed at 1.4e-3 - 2.8e-3, every growth past that
     ending in a Newton failure; with the stage Jacobians Newton converges quadratically in 4 - 5
     iterations at h = 4e-3 ... 5e-2. One iteration costs 3 f (0.08 s), 3 J (0.36 s) and the LU
@@ -785,7 +785,6 @@ class Radau(Integrator):
         Z = self._guess(h) if self.use_guess else None
         Z = np.zeros((3, n)) if Z is None else Z
         scale = scale[:m]
-        J3 = None
         for k in range(self.full_newton_maxiter):
             try:
                 Fz = np.array([self.eval(t + c * h, y + z) for c, z in zip(self.C, Z)])
@@ -797,10 +796,8 @@ class Radau(Integrator):
             if any(J is None for J in Js) or not np.all(np.isfinite(Fz)):
                 return False, Z, None
             self.njev += 3
-            M = np.eye(3 * m)
-            for i in range(3):
-                for j in range(3):
-                    M[i * m:(i + 1) * m, j * m:(j + 1) * m] -= h * self.A[i, j] * Js[j][:m]
+            M = np.eye(3 * m) - h * np.block([[a * J[:m] for a, J in zip(row, Js)]
+                                              for row in self.A])
             res = h * (self.A @ Fz) - Z
             try:
                 dZ = np.linalg.solve(M, res[:, :m].ravel()).reshape(3, m)
@@ -812,10 +809,9 @@ class Radau(Integrator):
                 Z[:, m:] = h * (self.A @ Fz[:, m:])
             if not np.all(np.isfinite(Z)):
                 return False, Z, None
-            J3 = Js[2]
             self.newton_iterations = k + 1
             if rms_norm(dZ, scale) <= self.newton_tol:
-                return True, Z, J3
+                return True, Z, Js[2]
         return False, Z, None
 
     def _estimate(self, M, h, f0, Z):
@@ -889,9 +885,7 @@ class Radau(Integrator):
         self.f = self.eval(t + h, y_new)
         self.Z_prev = (Z, h)
         if J_next is not None:  # J at the last stage's last iterate: nearly J(y_new)
-            J = np.zeros_like(self.J)
-            J[:, :J_next.shape[1]] = J_next
-            self.J = J
+            self.J = J_next
         rate = getattr(self, "newton_rate", None)
         if (self.refresh_rate is not None and rate is not None and rate > self.refresh_rate
                 and self.newton_iterations > self.refresh_min_iterations):
