@@ -178,7 +178,8 @@ membrane viscosity (the initial W grows with resolution in both solvers: spline 
 1.0e6 at 12, 24, 48 spans; FEM 3.0e5, 6.3e6 at 24, 48 elements). The cap pops out within ~3e-5
 s, where the FEM takes steps down to 4.9e-12 s; the driver's collapse rule now asks the
 geometry (vesicle_common.driver.COLLAPSE_SCALE: the smallest radius away from the poles stays
-0.26-0.29 R0, the radius of curvature 0.33 R0) and lets the run go on. Measured (24 elements):
+0.26-0.29 R0, the radius of curvature 0.33 R0; since 2026-12-25 only an interior minimum of r
+counts as a neck) and lets the run go on. Measured (24 elements):
 material P2 finishes with tau_E = 2.67991e-3 s (spline 24 and 48 spans: 2.67993e-3), e 4.9e-6
 above the spline (locked); ALE P2/2 with tau_E = 2.74597e-3 s (2.5 % off), e 4.5e-8 above.
 

@@ -180,7 +180,7 @@ COLLAPSE_RATIO = 1e-4
 COLLAPSE_STEP = 1e-6
 #: the geometry tells a singularity from a fast regular event once the step sizes have
 #: collapsed (both conditions above): a singularity has a feature below COLLAPSE_SCALE R0 (the
-#: smallest radius away from the pole caps, :func:`_neck_radius`, or the smallest meridional
+#: narrowest neck away from the pole caps, :func:`_neck_radius`, or the smallest meridional
 #: radius of curvature, :func:`_collapse_geometry`), or one that shrank below COLLAPSE_TREND of
 #: its value at the first collapsed step. Measured at the stops: stomatocyte-l2-free necks
 #: 1.25e-2 R0 (24 spans) and 9.8e-3 R0 (48), stomatocyte-membrane-free (ALE) 2.3e-2 R0; the
@@ -245,16 +245,23 @@ def relaxation_fit(t, e, window=FIT_WINDOW) -> dict:
 
 
 def _neck_radius(r):
-    """Smallest r along the meridian away from the pole caps (the inner tenth of the samples at
-    each end left out): a closing neck or a thinning tube, or None for a short record."""
+    """Narrowest neck of a sampled meridian: the smallest r at an interior local minimum of r
+    (a closing neck or a thinning tube), the inner tenth of the samples at each end left out;
+    inf where r has no such minimum (a pole cap, where r falls to 0 monotonically, is not a
+    neck: the slaved stomatocyte-membrane-free's cup at its snap-through has r = 0.067 R0 at
+    the tenth sample and no neck), None for a short record."""
     r = np.asarray(r)
     k = max(1, r.size // 10)
-    return float(r[k:-k].min()) if r.size > 2 * k else None
+    if r.size <= 2 * k:
+        return None
+    i = np.arange(k, r.size - k)
+    low = (r[i] <= r[i - 1]) & (r[i] <= r[i + 1])
+    return float(r[i][low].min()) if low.any() else np.inf
 
 
 def _collapse_geometry(r, z) -> tuple[float, float]:
-    """(smallest radius away from the pole caps (:func:`_neck_radius`; inf for a short record),
-    smallest meridional radius of curvature) of a sampled meridian (k,) in R0 units; the
+    """(narrowest neck away from the pole caps (:func:`_neck_radius`; inf for none or a short
+    record), smallest meridional radius of curvature) of a sampled meridian (k,) in R0 units; the
     curvature of each interior sample is that of the circle through it and its neighbours."""
     r, z = np.asarray(r, float), np.asarray(z, float)
     neck = _neck_radius(r)
@@ -552,7 +559,9 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                 good = snap
                 break
             tr["step_t"].append(solver.t)
-            tr["step_h"].append(solver.t - t_before)
+            # the accepted step itself (solver.t - t_before loses it below the spacing at t)
+            tr["step_h"].append(solver.h_last if solver.h_last is not None
+                                else solver.t - t_before)
             hs = tr["step_h"]
             if len(hs) > COLLAPSE_STEPS and \
                     np.median(hs[-COLLAPSE_STEPS:]) < min(COLLAPSE_RATIO * max(hs),
@@ -577,7 +586,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                                   if singular else
                                   f"the steps did not recover in {COLLAPSE_GRACE} steps with "
                                   f"a regular geometry")
-                               + (f" (smallest radius away from the poles {neck:.3e} R0, "
+                               + (f" (narrowest neck away from the poles {neck:.3e} R0, "
                                   if neck is not None else " (")
                                + f"smallest radius of curvature {geo[1]:.3e} R0; "
                                f"{first[0]:.3e} and {first[1]:.3e} R0 at the first collapsed "
@@ -587,7 +596,7 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
             else:
                 collapsed = None  # the steps recovered (or never collapsed)
             progress.update(f"t = {solver.t * tau:.4e} s  e = {tr['E'][-1]:.10f}  "
-                            f"h = {(solver.t - t_before) * tau:.2e} s  steps {solver.nsteps} "
+                            f"h = {tr['step_h'][-1] * tau:.2e} s  steps {solver.nsteps} "
                             f"(rejected {solver.nrejected})")
             if solver.status != "finished":
                 continue

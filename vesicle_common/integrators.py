@@ -32,6 +32,14 @@ continued from a state takes exactly the steps (bit for bit) the uninterrupted r
 The state is the instance's attribute dict minus the callables ``fun``, ``project`` and ``jac``: a
 method that adds an attribute is checkpointed with no further code (tested per method).
 
+Time is kept compensated: ``t`` plus the rounding residue ``t_lo`` of the summed steps (two-sum),
+so that steps far below the spacing of floats at t still advance time exactly. A near-singular
+but passable event late in a run needs them: the slaved spline's stomatocyte-membrane-free
+(48 spans) pops its last dimple at t = 46 tau, where W reaches 5.8e6 and the steps 2.2e-13 tau,
+which the former floor 10 eps |t| = 1.0e-13 tau turned into a "step size underflow". Steps
+fail as an underflow below :data:`H_FLOOR` |t| (the step then no longer changes the time's
+residue). ``h_last`` is the last accepted step.
+
 Methods (``h`` given: fixed steps h, for every method; no ``h``: adaptive, where available):
 
 * ``euler``     explicit Euler, order 1, fixed step only;
@@ -56,6 +64,16 @@ import numpy as np
 from scipy.linalg import lu_factor, lu_solve
 
 EPS = np.finfo(float).eps
+#: the smallest step, relative to max(1, |t|): below it a step fails as an underflow. Time is
+#: compensated (``t_lo``), so the floor is not the spacing of floats at t but far below it
+H_FLOOR = 10.0 * EPS * EPS
+
+
+def _two_sum(a: float, b: float) -> tuple[float, float]:
+    """s = fl(a + b) and the exact residue a + b - s (Knuth's two-sum)."""
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
 
 
 @dataclass
@@ -92,6 +110,8 @@ class Integrator:
         self.fun = fun
         self.jac = jac
         self.t = float(t0)
+        self.t_lo = 0.0
+        self.h_last = None
         self.y = np.array(y0, dtype=float)
         self.t_bound = float(t_bound)
         if not self.t_bound > self.t:
@@ -124,6 +144,10 @@ class Integrator:
 
     #: attributes that are not state (callables supplied by the caller)
     _NOT_STATE = ("fun", "project", "jac")
+    #: compensated time and the last accepted step (class defaults: states written before they
+    #: existed resume with them)
+    t_lo = 0.0
+    h_last = None
 
     def get_state(self) -> dict:
         """Everything the next steps depend on (module docstring), as copies."""
@@ -205,8 +229,8 @@ class Integrator:
         if self.status != "running":
             raise RuntimeError("integrator has stopped")
         while True:
-            h = min(self.h, self.t_bound - self.t, self.max_step)
-            if h <= 10 * EPS * max(1.0, abs(self.t)):
+            h = min(self.h, (self.t_bound - self.t) - self.t_lo, self.max_step)
+            if h <= H_FLOOR * max(1.0, abs(self.t)):
                 self.status, self.message = "failed", f"step size underflow at t = {self.t}"
                 return
             ok, t_new, y_new, h_next, msg = self._attempt(self.t, self.y, h)
@@ -216,14 +240,17 @@ class Integrator:
                 if not np.all(np.isfinite(y_new)):
                     self.status, self.message = "failed", f"non-finite solution at t = {t_new}"
                     return
-                self.t, self.y = t_new, y_new
+                # t_new = fl(t + h): the time advances by h exactly, the residue kept in t_lo
+                t_sum, err = _two_sum(self.t, h)
+                self.t, self.t_lo = _two_sum(t_sum, self.t_lo + err)
+                self.y, self.h_last = y_new, h
                 self.nsteps += 1
                 if self.project is not None:
                     self.y = np.asarray(self.project(self.t, y_new), dtype=float)
                     if self.keeps_f or self.adaptive:
                         self._after_projection()
                 if self.t >= self.t_bound - 10 * EPS * max(1.0, abs(self.t_bound)):
-                    self.t = self.t_bound
+                    self.t, self.t_lo = self.t_bound, 0.0
                     self.status, self.message = "finished", "reached t_bound"
                 return
             self.nrejected += 1

@@ -294,7 +294,7 @@ def test_stomatocyte_under_l2_flow_meets_a_singularity():
     excluded while W = 4 pi e < 8 pi. So this test records the 24-span spline's failure."""
     s = R.run("stomatocyte-l2-free", out=False, quiet=True)
     assert s["status"] == "failed: step-size collapse", s["message"]
-    assert "smallest radius away from the poles" in s["message"]
+    assert "narrowest neck away from the poles" in s["message"]
     assert 8.0e-4 <= s["t_end_s"] < 8.8e-4
 
 

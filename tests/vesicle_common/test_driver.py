@@ -239,12 +239,22 @@ def test_a_fast_regular_event_is_not_a_collapse(tmp_path, monkeypatch):
 
 
 def test_collapse_geometry_of_sampled_meridians():
-    """_collapse_geometry: the smallest radius away from the pole caps and the smallest
-    circumradius of consecutive samples (a sphere of radius 2: both ~2; an ellipse with
-    semi-axes 1 (r) and 3 (z): radius of curvature 1/3 at the poles)."""
+    """_collapse_geometry: the narrowest neck (an interior local minimum of r away from the pole
+    caps) and the smallest circumradius of consecutive samples. A sphere of radius 2 has no neck
+    (inf) and radius of curvature ~2; so has a cap sampled densely near its pole, whose r is
+    small at the tenth sample but falls monotonically (the slaved stomatocyte-membrane-free's
+    cup at its snap-through, which the former "smallest r away from the caps" called a 0.067 R0
+    neck); a dumbbell has its neck; an ellipse with semi-axes 1 (r) and 3 (z) has radius of
+    curvature 1/3 at the poles."""
     th = np.linspace(0.0, np.pi, 2001)
     neck, rc = driver._collapse_geometry(2 * np.sin(th), -2 * np.cos(th))
-    assert neck == pytest.approx(2 * np.sin(np.pi * 200 / 2000), rel=1e-12)
+    assert neck == np.inf
     assert rc == pytest.approx(2.0, rel=1e-6)
+    graded = np.pi * np.linspace(0.0, 1.0, 2001) ** 3  # a fifth of the samples within 0.03 rad
+    neck, _ = driver._collapse_geometry(np.sin(graded), -np.cos(graded))
+    assert neck == np.inf and np.sin(graded[200]) < 0.01
+    waist = np.sin(th) * (1.0 - 0.9 * np.exp(-((th - np.pi / 2) / 0.2) ** 2))
+    neck, _ = driver._collapse_geometry(waist, -np.cos(th))
+    assert neck == pytest.approx(0.1, rel=1e-6)
     neck, rc = driver._collapse_geometry(np.sin(th), -3 * np.cos(th))
     assert rc == pytest.approx(1.0 / 3.0, rel=1e-3)

@@ -312,3 +312,26 @@ def test_radau_refreshes_an_aged_jacobian():
     for s in (old, new):
         assert np.abs(s.y - ref.y[:, -1]).max() < 1e-6
     assert new.njev > old.njev and it_new < it_old
+
+
+@pytest.mark.parametrize("method", ["rk45", "radau"])
+def test_compensated_time_passes_a_spike_narrower_than_the_spacing_at_t(method):
+    """A clock c' = 1 from c = 0 at t = 46 and an integrable near-singularity
+    y' = 1 / sqrt(w^2 + (c - 1/2)^2) of width w = 1e-12 (as a popping cap's W): the steps shrink
+    with the distance to c = 1/2 down to a few 1e-14, below the spacing of floats at t = 46
+    (7.1e-15) times 14. The former floor 10 eps |t| = 1.0e-13 failed it as a step size
+    underflow; with the time kept compensated (t + t_lo) the run passes, y ends at its exact
+    value 2 asinh(0.5 / w) (rk45 1.4e-7, radau 2.0e-6 relative, 435 and 2351 steps), and the
+    clock ends at 1: the time advanced by every step exactly."""
+    w = 1e-12
+
+    def f(t, y):
+        return np.array([1.0, 1.0 / np.sqrt(w * w + (y[0] - 0.5) ** 2)])
+
+    res = solve(f, (46.0, 47.0), np.array([0.0, 0.0]), method=method, rtol=1e-9, atol=1e-12)
+    assert res.status == 0, res.message
+    assert res.t[-1] == 47.0
+    assert res.nsteps < 5000
+    # the global error is at most the local tolerances summed over the steps
+    assert res.y[1, -1] == pytest.approx(2 * np.arcsinh(0.5 / w), rel=1e-9 * res.nsteps)
+    assert res.y[0, -1] == pytest.approx(1.0, abs=1e-12)
