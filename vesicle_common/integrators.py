@@ -61,12 +61,24 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lu_factor, lu_solve
+import warnings
+
+from scipy.linalg import LinAlgWarning, lu_solve
+from scipy.linalg import lu_factor as _scipy_lu_factor
 
 EPS = np.finfo(float).eps
 #: the smallest step, relative to max(1, |t|): below it a step fails as an underflow. Time is
 #: compensated (``t_lo``), so the floor is not the spacing of floats at t but far below it
 H_FLOOR = 10.0 * EPS * EPS
+
+
+def lu_factor(A):
+    """scipy's LU without its warning for an exactly singular matrix: the solves with it are then
+    non-finite, which the callers already treat as a failed Newton iteration or a rejected
+    error estimate (the 64-element FEM stomatocyte-membrane-free printed it inside its pop)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LinAlgWarning)
+        return _scipy_lu_factor(A)
 
 
 def _two_sum(a: float, b: float) -> tuple[float, float]:

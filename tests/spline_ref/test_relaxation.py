@@ -271,7 +271,8 @@ def test_stomatocyte_under_membrane_viscosity_locks_with_a_material_mesh():
 
     sc = Sc.load("stomatocyte-membrane-free")
     sc = replace(sc, discretization=replace(sc.discretization, mesh="material"),
-                 output=replace(sc.output, every=2.5e-3))
+                 output=replace(sc.output, every=2.5e-3),
+                 integrator=replace(sc.integrator, energy_tol=1e-8))  # as measured
     s = R.run(sc, out=False, quiet=True)
     assert s["status"] == "stalled" and s["stationarity_residual_ratio"] > 0.1
     assert s["final_reduced_volume"] < 0.57

@@ -103,6 +103,31 @@ def test_a_run_stopped_by_its_wall_limit_cannot_pass_a_comparison(tmp_path):
     assert all(c["pass"] for c in out["claims"] if "energy identity" in c["claim"])
 
 
+def test_a_snap_through_is_timed_in_both_runs_and_tabled(tmp_path):
+    """_snap: the time of each run's smallest step where it falls below SNAP_STEP (a dimple
+    popping) and their relative difference; nothing for runs without one. summarise tables it."""
+    def traj(t_star, h_min):
+        t = np.linspace(0.0, 3.0, 301)
+        h = np.full_like(t, 1e-2)
+        h[np.argmin(abs(t - t_star))] = h_min
+        return {"step_times_s": t, "step_sizes_s": h}
+
+    snap = cc._snap(traj(2.30, 1e-13), traj(2.31, 1e-12))
+    assert snap["snap_times_s"] == pytest.approx({"spline": 2.30, "fem": 2.31}, rel=1e-15)
+    assert snap["snap_difference"] == pytest.approx(0.01 / 2.30, rel=1e-12)
+    assert cc._snap(traj(2.30, 1e-6), traj(2.31, 1e-6)) == {}
+    assert "snap_difference" not in cc._snap(traj(2.30, 1e-13), traj(2.31, 1e-6))
+    done = {"status": "finished", "relaxation_time": 1e-2, "final_energy": 1.0,
+            "energy_identity_error_body": 1e-9, "elements": 48, "degree": 5, "t_end_s": 3.0}
+    r = {"kind": "scene", "scene": "stomatocyte-membrane-free", "spline": cc._summary_keys(done),
+         "fem": cc._summary_keys({**done, "degree": 3}), "seconds": {"spline": 1.0, "fem": 2.0},
+         "times_s": [0.0], "distance": [1e-6], "max_distance": 1e-6, "max_distance_aligned": 1e-6,
+         "tau_difference": 0.0, "energy_difference": 0.0, **snap}
+    out = cc.summarise([r], tmp_path)
+    table = next(t for t in out["tables"] if t["caption"].startswith("Fast events"))
+    assert table["rows"] == [[cc._label(r), "2.3000000", "2.3100000", "4.348e-03"]]
+
+
 def test_membrane_scenes_use_the_slaved_parametrisation_stomatocytes_the_convex_one():
     full = cc.cases("full")
     for c in full:

@@ -335,3 +335,18 @@ def test_compensated_time_passes_a_spike_narrower_than_the_spacing_at_t(method):
     # the global error is at most the local tolerances summed over the steps
     assert res.y[1, -1] == pytest.approx(2 * np.arcsinh(0.5 / w), rel=1e-9 * res.nsteps)
     assert res.y[0, -1] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_an_exactly_singular_newton_matrix_is_silent_and_non_finite():
+    """The implicit methods' LU of an exactly singular matrix warns nothing (the FEM's pop printed
+    scipy's LinAlgWarning) and solves to non-finite values, which fail the iteration."""
+    import warnings
+
+    from scipy.linalg import lu_solve
+
+    from vesicle_common.integrators import lu_factor
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lu = lu_factor(np.array([[1.0, 1.0], [1.0, 1.0]]))
+    assert not np.all(np.isfinite(lu_solve(lu, np.array([1.0, 2.0]))))

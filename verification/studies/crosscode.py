@@ -130,8 +130,14 @@ DEFAULT_PAIRS = (("oblate-l2", 32, 32),)
 #: its convex spacing weight is 1000 (100 at 96; SLAVED_CONVEX_SPACINGS), two slip directions
 #: start at SLAVED_FLOOR, and it fits 4.8018e-4 s (1.3e-2 long) with shapes 1.6e-5 R0 off at
 #: 1 ms (3703 steps, 4258 s)
+#: stomatocyte-membrane-free since 2026-12-25 (the collapse rule's neck and the integrators'
+#: compensated time let the slaved flow pass its pop): t* = 2.300178 / 2.301029 / 2.301065 /
+#: 2.3010654 s at 48 / 64 / 96 / 128 spans, fitted tau_E (every 1 ms, energy_tol 1e-10)
+#: - / 2.664369e-3 / 2.663113e-3 / 2.663097e-3 s, e 1 + 1.9e-10 at the stop (184 / 357 / 621 /
+#: 1356 s); its ALE mesh crawls from t = 1.90 s
 SLAVED_SPLINE_SCENES = ("stomatocyte-membrane", "stomatocyte-stokes",
-                        "stomatocyte-membrane-stokes", "stomatocyte-l2")
+                        "stomatocyte-membrane-stokes", "stomatocyte-l2",
+                        "stomatocyte-membrane-free")
 #: L2 scenes the FEM runs with its slaved L2 flow while the spline keeps the scene's own mesh.
 #: stomatocyte-l2-free (measured 2026-12-24): on its material mesh the FEM (24 elements) passes
 #: the retraction at 0.9 ms, but the invagination's nodes end bunched at a pole (element arc
@@ -373,7 +379,8 @@ def fem_settings(name: str) -> dict:
         return {"fem_mesh": "material", "fem_pressure": "+slaved+convex" + fast + straight}
     if "membrane" in d or "stokes" in d:
         if name.startswith("stomatocyte"):
-            return {"fem_mesh": "material", "fem_pressure": "P2+slaved+convex"}
+            fast = "+fastpoles" if name in FEM_FAST_POLES_SCENES else ""
+            return {"fem_mesh": "material", "fem_pressure": "P2+slaved+convex" + fast}
         return {"fem_mesh": "material", "fem_pressure": "P2+slaved"}
     return {"fem_mesh": None, "fem_pressure": None}
 
@@ -601,6 +608,30 @@ def _summary_keys(s):
     return {k: s.get(k) for k in keys}
 
 
+#: a run "snaps" where its smallest step falls below this many seconds (the driver's
+#: COLLAPSE_STEP viscous times at the shipped scenes' tau = 0.05 s): the event's time is that of
+#: the smallest step. stomatocyte-membrane-free's dimple pops there (steps 2e-16 - 3e-13 s)
+SNAP_STEP = 5e-8
+
+
+def _snap(a, b) -> dict:
+    """The time of each run's fast event (snap-through), where its smallest step is below
+    :data:`SNAP_STEP` s, and their relative difference; empty where neither snaps. Across a snap
+    the shapes at matched times differ by the event's speed times the difference of the times,
+    so its time is the comparison that tells the two flows apart there."""
+    snaps = {}
+    for side, d in (("spline", a), ("fem", b)):
+        h, t = d["step_sizes_s"], d["step_times_s"]
+        if h.size and h.min() < SNAP_STEP:
+            snaps[side] = float(t[np.argmin(h)])
+    if not snaps:
+        return {}
+    out = {"snap_times_s": snaps}
+    if len(snaps) == 2:
+        out["snap_difference"] = abs(snaps["fem"] / snaps["spline"] - 1.0)
+    return out
+
+
 def _scene_case(case):
     import dataclasses
 
@@ -671,6 +702,7 @@ def _scene_case(case):
             dist.append(curve_distance(cs, cf))
             shift = _centroid_z(cs) - _centroid_z(cf)
             dist_aligned.append(curve_distance(cs, cf + np.array([0.0, shift])))
+        out.update(_snap(a, b))
     out["times_s"] = times
     out["distance"] = dist
     out["distance_aligned"] = dist_aligned
@@ -860,6 +892,17 @@ def summarise(results: list[dict], out: Path) -> dict:
                                "|de|", "distance t=0", "max distance", "max distance (aligned)",
                                "spline identity", "fem identity", "spline s", "fem s"],
                    "rows": rows})
+    snaps = [r for r in scenes if r.get("snap_times_s")]
+    if snaps:
+        tables.append({"caption": "Fast events: the time of each run's smallest step where it "
+                                  f"is below {SNAP_STEP:g} s (a snap-through; stomatocyte-"
+                                  "membrane-free's dimple popping) and the relative difference; "
+                                  "across it the shapes at matched times differ by the event's "
+                                  "speed times this difference",
+                       "columns": ["pair", "spline t* [s]", "fem t* [s]", "|dt*|/t*"],
+                       "rows": [[_label(r), _fmt(r["snap_times_s"].get("spline"), "{:.7f}"),
+                                 _fmt(r["snap_times_s"].get("fem"), "{:.7f}"),
+                                 _fmt(r.get("snap_difference"))] for r in snaps]})
     data = {_label(r): {"times_s": r.get("times_s", []), "distance": r.get("distance", [])}
             for r in scenes if any(d > 0 for d in r.get("distance") or [])}
     if data:  # no scene pair with distances (the quick level: rates only): no figure
