@@ -134,7 +134,8 @@ def test_membrane_scenes_use_the_slaved_parametrisation_stomatocytes_the_convex_
         if c["kind"] == "scene" and "membrane" in c["scene"]:
             if c["scene"].startswith("stomatocyte"):
                 assert c["fem_mesh"] == "material"
-                assert c["fem_pressure"] == "P2+slaved+convex"
+                assert c["fem_pressure"] == "P2+slaved+convex" + (
+                    "+fastpoles" if c["scene"] in cc.FEM_FAST_POLES_SCENES else "")
             else:
                 assert c["fem_mesh"] == "material" and c["fem_pressure"] == "P2+slaved"
     assert any(c.get("spline_elements") == 48 for c in full)
@@ -205,10 +206,17 @@ def test_the_free_stomatocyte_pairs_the_fems_slaved_l2_flow_with_the_splines_own
     for name in ("stomatocyte-l2", "stomatocyte-membrane", "stomatocyte-stokes",
                  "stomatocyte-membrane-stokes"):
         assert (name, 128, 96) in cc.FULL_PAIRS
-    # every shipped scene has a pair above its own resolution, but the crawling
-    # stomatocyte-membrane-free (FULL_MAX_WALL)
+    # every shipped scene has a pair above its own resolution; stomatocyte-membrane-free's
+    # (the spline slaved, the FEM's slip with the small pole stiffness) with more wall
     paired = {p[0] for p in cc.FULL_PAIRS}
-    assert set(cc._shipped()) - paired == {"stomatocyte-membrane-free"}
+    assert set(cc._shipped()) - paired == set()
+    assert cc.spline_settings("stomatocyte-membrane-free") == {"spline_slip": True}
+    assert cc.fem_settings("stomatocyte-membrane-free") == {
+        "fem_mesh": "material", "fem_pressure": "P2+slaved+convex+fastpoles"}
+    walls = {(c["scene"], c["spline_elements"], c["fem_elements"]): c["max_wall"]
+             for c in cc.cases("full") if c["kind"] == "scene"}
+    assert walls[("stomatocyte-membrane-free", 128, 64)] == 5400.0
+    assert walls[("stomatocyte-membrane", 128, 96)] == cc.FULL_MAX_WALL
     # the slaved stomatocyte-l2 keeps only the small pole stiffness in the FEM's flow, and the
     # slip's straight-line Hessian it was measured with (FEM_STRAIGHT_SCENES)
     assert cc.fem_settings("stomatocyte-l2") == {

@@ -154,7 +154,15 @@ FEM_SLAVED_L2_SCENES = ("stomatocyte-l2-free",)
 #: directions relax at the L2 stomatocyte's shape rate and its fitted tau_E came out 1.5e-2
 #: long. Not stomatocyte-l2-free: it collapses in the retraction with the small one (24
 #: elements); not the membrane stomatocytes: the same tau_E, 1.65x the wall (64 elements)
-FEM_FAST_POLES_SCENES = ("stomatocyte-l2",)
+#: stomatocyte-membrane-free since 2026-12-25: with the slaving's pole stiffness (1e-6 of K's
+#: largest diagonal entry) the FEM's slip crept after the pop, W_slip ~ 1e-5 >> W, its rate
+#: proportional to 1 / that stiffness (at the 64-element end state W_slip 6.2e-8 / 6.2e-7 / 6.0e-6
+#: / 3.4e-4 with 1e-6 / 1e-7 / 1e-8 / 0), so e ended 1 + 2.2e-8 and tau_E had no fit (residual
+#: 0.33); with "+fastpoles" it ends at 1 + 1.857e-10 (the spline 128's 1 + 1.861e-10) and fits
+#: tau_E 2.664294e-3 / 2.663775e-3 s at 48 / 64 elements (4.5e-4 / 2.5e-4 from the spline's 128
+#: spans), t* 2.3010265 / 2.3010438 s (1.7e-5 / 9.4e-6; without it 2.3011293 / 2.3010941 s,
+#: from above); 1524 / 2692 s
+FEM_FAST_POLES_SCENES = ("stomatocyte-l2", "stomatocyte-membrane-free")
 #: scenes whose FEM slip keeps its Hessian along straight lines ("+straight", membrane_fem.
 #: relaxation.SLAVED_STRAIGHT), the slip their records were measured with. stomatocyte-l2 at
 #: 128 spans / 96 elements (measured 2026-12-25 through run_case): with the curved Hessian (the
@@ -299,7 +307,11 @@ FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 4
               ("stomatocyte-membrane", 48, 48), ("stomatocyte-stokes", 48, 48),
               ("stomatocyte-membrane-stokes", 48, 48), ("stomatocyte-membrane", 128, 96),
               ("stomatocyte-stokes", 128, 96), ("stomatocyte-membrane-stokes", 128, 96),
-              ("stomatocyte-l2-free", 48, 24))
+              ("stomatocyte-l2-free", 48, 24), ("stomatocyte-membrane-free", 128, 64))
+#: pairs whose runs get more wall than FULL_MAX_WALL: stomatocyte-membrane-free at 128 / 64 took
+#: 1356 / 2692 s (measured 2026-12-25 with three runs on the two cores), most of the FEM's in
+#: its pop (about 1000 steps with the stage Jacobians)
+FULL_PAIR_WALL = {("stomatocyte-membrane-free", 128, 64): 5400.0}
 #: the wall limit of every "full" scene run, in place of the scene's own. It bounds the cost of
 #: ``--full``: it was 7200 s, and stomatocyte-membrane-free, which crawls in both solvers (spline
 #: at 24 spans: from t = 1.90 s steps of 1e-6 to 5e-6 s with two rejections per accepted step;
@@ -367,7 +379,9 @@ def fem_settings(name: str) -> dict:
     stomatocyte-l2), or one in :data:`FEM_SLAVED_L2_SCENES` (stomatocyte-l2-free), runs the
     slaved L2 flow ("+slaved+convex"), those in :data:`FEM_FAST_POLES_SCENES` with the flow's
     small pole stiffness ("+slaved+convex+fastpoles"), those in :data:`FEM_STRAIGHT_SCENES` with
-    the slip's former Hessian ("+straight"). Otherwise the scene's own (material mesh)."""
+    the slip's former Hessian ("+straight"). A stomatocyte under local inextensibility in
+    :data:`FEM_FAST_POLES_SCENES` (stomatocyte-membrane-free) runs "P2+slaved+convex+fastpoles".
+    Otherwise the scene's own (material mesh)."""
     from vesicle_common.scenes import load
 
     d = load(name).physics.dissipation
@@ -413,7 +427,8 @@ def cases(level: str) -> list[dict]:
             if end_state(name) is not None for n in LINEAR_ELEMENTS[level]]
     if level == "full":
         out += [_scene(n, max_wall=FULL_MAX_WALL) for n in sorted(shipped)]
-        out += [_scene(n, sp, fe, FULL_MAX_WALL) for n, sp, fe in FULL_PAIRS if n in shipped]
+        out += [_scene(n, sp, fe, FULL_PAIR_WALL.get((n, sp, fe), FULL_MAX_WALL))
+                for n, sp, fe in FULL_PAIRS if n in shipped]
     else:
         out += [_scene(n, sp, fe) for n, sp, fe in DEFAULT_PAIRS if n in shipped]
     return out
