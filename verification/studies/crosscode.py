@@ -310,10 +310,16 @@ FULL_PAIRS = (("pear-l2", 48, 48), ("oblate-l2", 48, 48), ("pear-l2-free", 48, 4
               ("stomatocyte-l2-free", 48, 24), ("stomatocyte-membrane-free", 128, 64))
 #: pairs whose runs get more wall than FULL_MAX_WALL: stomatocyte-membrane-free at 128 / 64 took
 #: 1356 / 2692 s (measured 2026-12-25 with three runs on the two cores), most of the FEM's in
-#: its pop (about 1000 steps with the stage Jacobians)
+#: its pop (about 1000 steps with the stage Jacobians). Measured offline with this module's
+#: distance (spline slaved / FEM P2+slaved+convex+fastpoles): tau 2.5e-4 and shapes 2.9e-2 R0
+#: miss, e 4.1e-13 meets; pop times 2.3010654 / 2.3010438 s (9.4e-6 apart); the shapes agree
+#: to 1e-4 R0 but within ~20 ms of the pop, where they move at ~130 R0/s and more, so that the
+#: distance target there asks the pop times to agree to ~1e-7 s
 FULL_PAIR_WALL = {("stomatocyte-membrane-free", 128, 64): 5400.0}
 #: the wall limit of every "full" scene run, in place of the scene's own. It bounds the cost of
-#: ``--full``: it was 7200 s, and stomatocyte-membrane-free, which crawls in both solvers (spline
+#: ``--full``: it was 7200 s, and stomatocyte-membrane-free at its own resolution, which crawled
+#: in both solvers (since 2026-12-25 its slaved pair finishes, FULL_PAIR_WALL; the spline's ALE
+#: run at 24 spans still crawls) (spline
 #: at 24 spans: from t = 1.90 s steps of 1e-6 to 5e-6 s with two rejections per accepted step;
 #: FEM at 24: steps 4e-4 s, 834 of 1058 rejected near t = 2.18 s), would have spent two hours
 #: per solver to show the same failure. The longest finished run it cuts short: none measured
