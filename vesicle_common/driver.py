@@ -540,7 +540,6 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                            + (f" (last step {tr['step_h'][-1] * tau:.2e} s)" if tr["step_h"]
                               else ""))
                 break
-            t_before = solver.t
             try:
                 solver.step()
             except Exception as exc:  # the model failed on a state the integrator tried
@@ -559,9 +558,8 @@ def run(model, sc: Scene, out=None, quiet: bool = False, resume: bool | None = N
                 good = snap
                 break
             tr["step_t"].append(solver.t)
-            # the accepted step itself (solver.t - t_before loses it below the spacing at t)
-            tr["step_h"].append(solver.h_last if solver.h_last is not None
-                                else solver.t - t_before)
+            # the accepted step itself (the difference of the times loses it below their spacing)
+            tr["step_h"].append(solver.h_last)
             hs = tr["step_h"]
             if len(hs) > COLLAPSE_STEPS and \
                     np.median(hs[-COLLAPSE_STEPS:]) < min(COLLAPSE_RATIO * max(hs),

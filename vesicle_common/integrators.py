@@ -58,11 +58,10 @@ the embedded one, measured against ``atol + rtol max(|y|, |y_new|)`` in the RMS 
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import warnings
-
 from scipy.linalg import LinAlgWarning, lu_solve
 from scipy.linalg import lu_factor as _scipy_lu_factor
 

@@ -104,13 +104,15 @@ def test_a_run_stopped_by_its_wall_limit_cannot_pass_a_comparison(tmp_path):
 
 
 def test_a_snap_through_is_timed_in_both_runs_and_tabled(tmp_path):
-    """_snap: the time of each run's smallest step where it falls below SNAP_STEP (a dimple
-    popping) and their relative difference; nothing for runs without one. summarise tables it."""
+    """_snap: the time of each run's smallest step where it falls below the driver's
+    COLLAPSE_STEP viscous times (tau = 0.05 s here: 5e-8 s; a dimple popping) and their
+    relative difference; nothing for runs without one. summarise tables it."""
     def traj(t_star, h_min):
         t = np.linspace(0.0, 3.0, 301)
         h = np.full_like(t, 1e-2)
         h[np.argmin(abs(t - t_star))] = h_min
-        return {"step_times_s": t, "step_sizes_s": h}
+        return {"step_times_s": t, "step_sizes_s": h, "times_s": np.array([0.0, 3.0]),
+                "times_reduced": np.array([0.0, 60.0])}
 
     snap = cc._snap(traj(2.30, 1e-13), traj(2.31, 1e-12))
     assert snap["snap_times_s"] == pytest.approx({"spline": 2.30, "fem": 2.31}, rel=1e-15)

@@ -629,21 +629,21 @@ def _summary_keys(s):
     return {k: s.get(k) for k in keys}
 
 
-#: a run "snaps" where its smallest step falls below this many seconds (the driver's
-#: COLLAPSE_STEP viscous times at the shipped scenes' tau = 0.05 s): the event's time is that of
-#: the smallest step. stomatocyte-membrane-free's dimple pops there (steps 2e-16 - 3e-13 s)
-SNAP_STEP = 5e-8
-
-
 def _snap(a, b) -> dict:
-    """The time of each run's fast event (snap-through), where its smallest step is below
-    :data:`SNAP_STEP` s, and their relative difference; empty where neither snaps. Across a snap
-    the shapes at matched times differ by the event's speed times the difference of the times,
-    so its time is the comparison that tells the two flows apart there."""
+    """The time of each run's fast event (snap-through), where its smallest step is below the
+    driver's COLLAPSE_STEP viscous times (stomatocyte-membrane-free's dimple pops with steps of
+    2e-16 - 3e-13 s against 5e-8 s), and their relative difference; empty where neither snaps.
+    Across a snap the shapes at matched times differ by the event's speed times the difference
+    of the times, so its time is the comparison that tells the two flows apart there."""
+    from vesicle_common.driver import COLLAPSE_STEP
+
     snaps = {}
     for side, d in (("spline", a), ("fem", b)):
         h, t = d["step_sizes_s"], d["step_times_s"]
-        if h.size and h.min() < SNAP_STEP:
+        if not (h.size and d["times_reduced"][-1] > 0):
+            continue
+        tau = d["times_s"][-1] / d["times_reduced"][-1]  # the run's viscous time [s]
+        if h.min() < COLLAPSE_STEP * tau:
             snaps[side] = float(t[np.argmin(h)])
     if not snaps:
         return {}
@@ -916,7 +916,7 @@ def summarise(results: list[dict], out: Path) -> dict:
     snaps = [r for r in scenes if r.get("snap_times_s")]
     if snaps:
         tables.append({"caption": "Fast events: the time of each run's smallest step where it "
-                                  f"is below {SNAP_STEP:g} s (a snap-through; stomatocyte-"
+                                  "is below 1e-6 viscous times (a snap-through; stomatocyte-"
                                   "membrane-free's dimple popping) and the relative difference; "
                                   "across it the shapes at matched times differ by the event's "
                                   "speed times this difference",
